@@ -1,0 +1,12 @@
+"""fenics_sph: explicit dynamics and SPH for FEniCSx.
+
+The public API a user scripts with: :class:`Simulation` and the subpackages
+``explicit``, ``particles``, ``coupling``, ``materials`` and ``io``.
+"""
+
+from fenics_sph import _numba  # noqa: F401  (sets the thread count once)
+from fenics_sph import materials
+
+__version__ = "0.1.0"
+
+__all__ = ["materials", "__version__"]

@@ -1,0 +1,126 @@
+"""Numba kernels of the material models: pure functions of arrays and scalars.
+
+Stress arrays are Voigt ``(n, 6)`` in the order (xx, yy, zz, xy, yz, zx); ``D`` and ``W``
+are ``(n, 3, 3)``.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numba import njit, prange
+
+from fenics_sph.materials._eos import eos_pressure
+
+# Voigt index of the tensor component (a, b)
+_VOIGT = np.array([[0, 3, 5], [3, 1, 4], [5, 4, 2]], dtype=np.int64)
+
+
+@njit(cache=True, inline="always")
+def voigt_to_tensor(s, out):
+    """Fill the 3x3 ``out`` from the Voigt 6-vector ``s``."""
+    out[0, 0] = s[0]
+    out[1, 1] = s[1]
+    out[2, 2] = s[2]
+    out[0, 1] = s[3]
+    out[1, 0] = s[3]
+    out[1, 2] = s[4]
+    out[2, 1] = s[4]
+    out[0, 2] = s[5]
+    out[2, 0] = s[5]
+
+
+@njit(cache=True, inline="always")
+def jaumann_rotation(s, w, dt, out):
+    """Objective rotation of the Voigt stress ``s`` over ``dt``: ``out = s + (W s - s W) dt``.
+
+    Only the rotation term of the Jaumann rate; the constitutive increment is added by the
+    caller. ``w`` is the 3x3 spin.
+    """
+    t = np.empty((3, 3))
+    voigt_to_tensor(s, t)
+    r = np.empty((3, 3))
+    for a in range(3):
+        for b in range(3):
+            acc = 0.0
+            for k in range(3):
+                acc += w[a, k] * t[k, b] - t[a, k] * w[k, b]
+            r[a, b] = acc
+    out[0] = s[0] + dt * r[0, 0]
+    out[1] = s[1] + dt * r[1, 1]
+    out[2] = s[2] + dt * r[2, 2]
+    out[3] = s[3] + dt * r[0, 1]
+    out[4] = s[4] + dt * r[1, 2]
+    out[5] = s[5] + dt * r[0, 2]
+
+
+@njit(cache=True, inline="always")
+def stress_power(s, d):
+    """``s : D`` for a Voigt stress and a 3x3 rate of deformation (W/m^3)."""
+    return (s[0] * d[0, 0] + s[1] * d[1, 1] + s[2] * d[2, 2]
+            + 2.0 * (s[3] * d[0, 1] + s[4] * d[1, 2] + s[5] * d[0, 2]))
+
+
+@njit(cache=True, parallel=True)
+def linear_elastic_update(stress, rho, e, D, W, dt, lam, mu):
+    """Hypoelastic update with the Jaumann rate, and the energy equation.
+
+    .. math:: \\sigma^{n} = \\sigma^{n-1} + (W\\sigma - \\sigma W)\\Delta t
+              + (\\lambda\\,\\mathrm{tr}D\\, I + 2\\mu D)\\Delta t,\\qquad
+              \\Delta e = \\frac{\\Delta t}{\\rho}\\,\\bar\\sigma : D
+
+    with :math:`\\bar\\sigma` the mean of the old and new stress.
+    References: thesis ch. 2.7 (Fig. 2.2) and ch. 4.2.
+
+    Args:
+        stress: (n, 6) Voigt Cauchy stress, Pa, updated in place.
+        rho: (n,) current density, kg/m^3.
+        e: (n,) specific internal energy, J/kg, updated in place.
+        D, W: (n, 3, 3) rate of deformation and spin, 1/s.
+        dt: time increment, s.
+        lam, mu: Lame constants, Pa.
+    """
+    n = stress.shape[0]
+    for i in prange(n):
+        old = stress[i].copy()
+        new = np.empty(6)
+        jaumann_rotation(old, W[i], dt, new)
+        d = D[i]
+        tr = d[0, 0] + d[1, 1] + d[2, 2]
+        new[0] += dt * (lam * tr + 2.0 * mu * d[0, 0])
+        new[1] += dt * (lam * tr + 2.0 * mu * d[1, 1])
+        new[2] += dt * (lam * tr + 2.0 * mu * d[2, 2])
+        new[3] += dt * 2.0 * mu * d[0, 1]
+        new[4] += dt * 2.0 * mu * d[1, 2]
+        new[5] += dt * 2.0 * mu * d[0, 2]
+        for k in range(6):
+            stress[i, k] = new[k]
+        e[i] += 0.5 * dt * (stress_power(old, d) + stress_power(new, d)) / rho[i]
+
+
+@njit(cache=True, parallel=True)
+def fluid_update(stress, rho, e, D, W, dt, kind, params, rho0, viscosity):
+    """Stress of a fluid: EOS pressure plus an optional Newtonian viscous stress.
+
+    .. math:: \\sigma = -p(\\rho, e) I + 2\\eta\\,\\mathrm{dev}(D)
+
+    The energy equation uses the mean of old and new stress; ``p`` is evaluated with the
+    energy predicted from the old stress (one explicit predictor, as in DYNA3D).
+    Returns nothing; sound speeds come from :func:`fluid_sound_speed`.
+    """
+    n = stress.shape[0]
+    for i in prange(n):
+        d = D[i]
+        old = stress[i].copy()
+        e_pred = e[i] + dt * stress_power(old, d) / rho[i]
+        p = eos_pressure(kind, params, rho0, rho[i], e_pred)
+        tr3 = (d[0, 0] + d[1, 1] + d[2, 2]) / 3.0
+        new = np.empty(6)
+        new[0] = -p + 2.0 * viscosity * (d[0, 0] - tr3)
+        new[1] = -p + 2.0 * viscosity * (d[1, 1] - tr3)
+        new[2] = -p + 2.0 * viscosity * (d[2, 2] - tr3)
+        new[3] = 2.0 * viscosity * d[0, 1]
+        new[4] = 2.0 * viscosity * d[1, 2]
+        new[5] = 2.0 * viscosity * d[0, 2]
+        e[i] += 0.5 * dt * (stress_power(old, d) + stress_power(new, d)) / rho[i]
+        for k in range(6):
+            stress[i, k] = new[k]

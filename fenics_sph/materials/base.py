@@ -1,0 +1,96 @@
+"""The material interface shared by FE quadrature points and SPH particles.
+
+A material updates arrays of point states in place. The caller (an FE body or a particle
+body) owns the kinematics: it computes the rate of deformation ``D`` and the spin ``W`` at
+every point and the current density, then calls :meth:`Material.update`, which returns the
+wave speed used for the critical time step.
+
+Conventions (SI units throughout):
+
+* stress is the Cauchy stress, tension positive, stored in Voigt order
+  ``(xx, yy, zz, xy, yz, zx)`` as tensor components (not engineering shears), shape ``(n, 6)``;
+* ``D`` and ``W`` are full ``(n, 3, 3)`` arrays in 1/s (plane-strain and 1D callers pad
+  with zeros);
+* pressure ``p = -tr(sigma)/3``.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+__all__ = ["Material", "MaterialState"]
+
+
+class MaterialState:
+    """Arrays of the state of ``n`` material points.
+
+    Attributes:
+        stress: Cauchy stress, Voigt order (xx, yy, zz, xy, yz, zx), Pa, shape (n, 6).
+        rho: current density, kg/m^3, shape (n,). Set by the caller before an update.
+        e: specific internal energy, J/kg, shape (n,).
+        eps_p: effective plastic strain, shape (n,).
+        history: material-specific history variables, shape (n, k).
+        failed: 1 where the point has failed (spalled or eroded) and carries no tension.
+    """
+
+    __slots__ = ("stress", "rho", "e", "eps_p", "history", "failed")
+
+    def __init__(self, n: int, rho0: float, n_history: int = 0):
+        self.stress = np.zeros((n, 6))
+        self.rho = np.full(n, float(rho0))
+        self.e = np.zeros(n)
+        self.eps_p = np.zeros(n)
+        self.history = np.zeros((n, n_history))
+        self.failed = np.zeros(n, dtype=np.uint8)
+
+    def __len__(self) -> int:
+        return self.rho.shape[0]
+
+    @property
+    def pressure(self) -> np.ndarray:
+        """Pressure ``-tr(sigma)/3``, Pa, shape (n,)."""
+        return -self.stress[:, :3].sum(axis=1) / 3.0
+
+    def arrays(self) -> dict[str, np.ndarray]:
+        """All arrays by name (for checkpoints and output)."""
+        return {k: getattr(self, k) for k in self.__slots__}
+
+
+class Material:
+    """Base class of the constitutive models.
+
+    Subclasses set ``rho0`` (reference density, kg/m^3) and implement :meth:`update` and
+    :meth:`wave_speed`. ``n_history`` is the number of history variables per point.
+    """
+
+    rho0: float
+    n_history: int = 0
+
+    def create_state(self, n: int) -> MaterialState:
+        """A state of ``n`` points at rest in the reference configuration."""
+        return MaterialState(n, self.rho0, self.n_history)
+
+    def update(self, state: MaterialState, D: np.ndarray, W: np.ndarray,
+               dt: float) -> np.ndarray:
+        """Advance ``state`` over ``dt`` seconds with rate of deformation ``D`` and spin ``W``.
+
+        ``state.rho`` must already hold the density at the end of the increment. Updates
+        ``state.stress``, ``state.e`` and the history in place (objective Jaumann rate) and
+        returns the wave speed (m/s) of every point, shape (n,).
+        """
+        raise NotImplementedError
+
+    def wave_speed(self, state: MaterialState) -> np.ndarray:
+        """Longitudinal wave speed of every point, m/s, shape (n,)."""
+        raise NotImplementedError
+
+
+def check_positive(name: str, value: float) -> float:
+    """Return ``float(value)`` or raise a ValueError naming the argument."""
+    try:
+        v = float(value)
+    except (TypeError, ValueError):
+        raise TypeError(f"{name} must be a real number, got {value!r}") from None
+    if not np.isfinite(v) or v <= 0.0:
+        raise ValueError(f"{name}={value!r}: must be a finite number > 0")
+    return v

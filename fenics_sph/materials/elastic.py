@@ -1,0 +1,57 @@
+"""Isotropic linear elasticity (hypoelastic, Jaumann rate)."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from fenics_sph.materials import _kernels
+from fenics_sph.materials.base import Material, MaterialState, check_positive
+
+__all__ = ["LinearElastic"]
+
+
+class LinearElastic(Material):
+    """Isotropic linear elastic material, hypoelastic with the Jaumann rate.
+
+    Args:
+        E: Young's modulus, Pa (> 0).
+        nu: Poisson ratio, in (-1, 0.5).
+        rho: reference density, kg/m^3 (> 0).
+
+    References: thesis ch. 2.7 and 4.2 (the DYNA3D elastic material).
+    """
+
+    def __init__(self, E: float, nu: float, rho: float):
+        self.E = check_positive("E", E)
+        self.rho0 = check_positive("rho", rho)
+        try:
+            nu = float(nu)
+        except (TypeError, ValueError):
+            raise TypeError(f"nu must be a real number, got {nu!r}") from None
+        if not -1.0 < nu < 0.5:
+            raise ValueError(f"nu={nu!r}: the Poisson ratio must lie in (-1, 0.5)")
+        self.nu = nu
+        self.mu = self.E / (2.0 * (1.0 + nu))
+        self.lam = self.E * nu / ((1.0 + nu) * (1.0 - 2.0 * nu))
+        self.K = self.E / (3.0 * (1.0 - 2.0 * nu))
+
+    @property
+    def p_wave_modulus(self) -> float:
+        """``K + 4G/3``, Pa."""
+        return self.lam + 2.0 * self.mu
+
+    @property
+    def c0(self) -> float:
+        """Reference longitudinal (P-wave) speed ``sqrt((K + 4G/3)/rho)``, m/s."""
+        return float(np.sqrt(self.p_wave_modulus / self.rho0))
+
+    def update(self, state: MaterialState, D, W, dt):
+        _kernels.linear_elastic_update(state.stress, state.rho, state.e, D, W, float(dt),
+                                       self.lam, self.mu)
+        return self.wave_speed(state)
+
+    def wave_speed(self, state: MaterialState):
+        return np.sqrt(self.p_wave_modulus / state.rho)
+
+    def __repr__(self) -> str:
+        return f"LinearElastic(E={self.E!r}, nu={self.nu!r}, rho={self.rho0!r})"

@@ -1,0 +1,42 @@
+"""A fluid: EOS pressure and an optional Newtonian viscosity."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from fenics_sph.materials import _eos, _kernels
+from fenics_sph.materials.base import Material, MaterialState, check_positive
+from fenics_sph.materials.eos import EOS
+
+__all__ = ["Fluid"]
+
+
+class Fluid(Material):
+    """A fluid without strength: ``sigma = -p(rho, e) I + 2 eta dev(D)``.
+
+    Args:
+        rho0: reference density, kg/m^3 (> 0); must equal the EOS's ``rho0``.
+        eos: an :class:`~fenics_sph.materials.eos.EOS`.
+        viscosity: dynamic viscosity ``eta``, Pa s (>= 0; default 0).
+    """
+
+    def __init__(self, rho0: float, eos: EOS, viscosity: float = 0.0):
+        self.rho0 = check_positive("rho0", rho0)
+        if not isinstance(eos, EOS):
+            raise TypeError(f"eos must be an EOS (Murnaghan, MieGruneisen, ...), got {eos!r}")
+        if not np.isclose(eos.rho0, self.rho0, rtol=1e-12):
+            raise ValueError(f"rho0={rho0!r} differs from the EOS's rho0={eos.rho0!r}")
+        if viscosity < 0.0:
+            raise ValueError(f"viscosity={viscosity!r}: must be >= 0")
+        self.eos = eos
+        self.viscosity = float(viscosity)
+
+    def update(self, state: MaterialState, D, W, dt):
+        _kernels.fluid_update(state.stress, state.rho, state.e, D, W, float(dt),
+                              self.eos.kind, self.eos.params, self.rho0, self.viscosity)
+        return self.wave_speed(state)
+
+    def wave_speed(self, state: MaterialState):
+        out = np.empty_like(state.rho)
+        _eos.eos_sound_speeds(self.eos.kind, self.eos.params, self.rho0, state.rho, state.e, out)
+        return out
