@@ -1,0 +1,251 @@
+"""The explicit central-difference driver shared by FE and particle bodies.
+
+Every body (an :class:`~fenics_sph.explicit.ExplicitBody`, a particle body) implements the
+small protocol below; the :class:`Simulation` runs them on one common time step, in the
+order of thesis Fig. 2.2 / Fig. 4.8 (theory.md section 3):
+
+    for body: body.update_state(dt_prev)        # strain rate from v^(n-1/2), stress to sigma^n
+    for body: body.compute_forces(t)            # force array := f_ext - f_int at x^n, t^n
+    contact.add_forces(bodies)                   # (coupling) adds into the same force arrays
+    dt_next = scale * min(body.critical_dt())    # collective MIN over the communicator
+    for body: body.advance(dt_n, dt_next, t)     # a = f/m, v^(n+1/2), BCs, x^(n+1)
+    t += dt_next
+
+with ``dt_n = (dt_prev + dt_next)/2``; on the first step ``dt_prev = 0``, so the first
+velocity update is the half step ``v^(1/2) = v^0 + dt/2 a^0``.
+
+Body protocol (all methods collective over ``body.comm``):
+
+* ``name`` (str), ``comm`` (mpi4py communicator);
+* ``initialize(t)``: checks and set-up before the first step (may raise ValueError);
+* ``update_state(dt)``: kinematics over the last half step and the material update;
+* ``compute_forces(t)``: fill the body's force array with external minus internal forces;
+* ``critical_dt()``: this body's stable time step, s, before the scale factor (global);
+* ``advance(dt_n, dt_next, t)``: velocity, boundary conditions, positions;
+* ``energies()``: dict of global energies in J (``kinetic``, ``internal``,
+  ``external_work``, ``viscous_work``, ...);
+* ``check_forces(step, t)``: raise :class:`SimulationError` if the forces are not finite,
+  naming where (``update_state`` raises it itself for an inverted element or a NaN state).
+
+Output writers and probes attached with :meth:`Simulation.output` implement
+``open(sim)``, ``maybe_write(sim)`` (called after every step and once at the start),
+``write_final(sim)`` (the last good state, when a run fails) and ``close()``.
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+import time
+from typing import Callable, Iterable, Sequence
+
+from mpi4py import MPI
+
+__all__ = ["Simulation", "SimulationError"]
+
+log = logging.getLogger("fenics_sph")
+
+
+class SimulationError(RuntimeError):
+    """A run that went wrong: non-finite state, an inverted element, an escaping particle."""
+
+
+class Simulation:
+    """Runs bodies together on the central-difference scheme with a common time step.
+
+    Args:
+        bodies: the bodies (FE and particle), each with a distinct ``name``.
+        dt_scale: time step scale factor on the critical time step, in (0, 1].
+            Default 0.9 (DYNA3D); particle bodies may apply their own Courant number.
+        contact: an optional contact operator with ``add_forces(bodies)``,
+            ``critical_dt(bodies)`` and ``energies()``.
+        dt_max: an upper bound on the time step, s (optional).
+        comm: the communicator; default that of the first body.
+    """
+
+    def __init__(self, bodies: Sequence, *, dt_scale: float = 0.9, contact=None,
+                 dt_max: float | None = None, comm: MPI.Comm | None = None):
+        bodies = list(bodies) if isinstance(bodies, Iterable) else [bodies]
+        if not bodies:
+            raise ValueError("bodies: give at least one body")
+        names = [b.name for b in bodies]
+        if len(set(names)) != len(names):
+            raise ValueError(f"bodies: names must be distinct, got {names}")
+        try:
+            dt_scale = float(dt_scale)
+        except (TypeError, ValueError):
+            raise TypeError(f"dt_scale must be a real number, got {dt_scale!r}") from None
+        if not 0.0 < dt_scale <= 1.0:
+            raise ValueError(f"dt_scale={dt_scale!r}: the time step scale must lie in (0, 1]")
+        if dt_max is not None and not float(dt_max) > 0.0:
+            raise ValueError(f"dt_max={dt_max!r}: must be > 0")
+        self.bodies = bodies
+        self.dt_scale = dt_scale
+        self.dt_max = None if dt_max is None else float(dt_max)
+        self.contact = contact
+        self.comm = comm if comm is not None else bodies[0].comm
+        self.t = 0.0
+        self.step_count = 0
+        self.dt = 0.0            # the last time step dt^(n+1/2)
+        self.dt_history: list[float] = []
+        self._initialized = False
+        self._outputs: list = []
+        self._histories: list = []
+        self._hooks: list[tuple[Callable, int]] = []
+        self._external_work = 0.0
+
+    # -- set-up -----------------------------------------------------------------------
+    def output(self, writer) -> None:
+        """Attach an output writer: ``writer.open(sim)``, ``writer.maybe_write(sim)``,
+        ``writer.close()``."""
+        self._outputs.append(writer)
+        if self._initialized:
+            writer.open(self)
+
+    def history(self, probe) -> None:
+        """Attach a time-history probe (same protocol as an output writer)."""
+        self.output(probe)
+        self._histories.append(probe)
+
+    def add_hook(self, fn: Callable[["Simulation"], None], every: int = 1) -> None:
+        """Call ``fn(sim)`` after every ``every``-th step (``every >= 1``)."""
+        if int(every) < 1:
+            raise ValueError(f"every={every!r}: must be >= 1")
+        self._hooks.append((fn, int(every)))
+
+    def body(self, name: str):
+        """The body called ``name``."""
+        for b in self.bodies:
+            if b.name == name:
+                return b
+        raise KeyError(f"no body named {name!r}; bodies are {[b.name for b in self.bodies]}")
+
+    def initialize(self) -> None:
+        """Check every body and open the outputs (called by the first step)."""
+        if self._initialized:
+            return
+        for b in self.bodies:
+            b.initialize(self.t)
+        if self.contact is not None:
+            self.contact.initialize(self.bodies)
+        for w in self._outputs:
+            w.open(self)
+        self._initialized = True
+        for w in self._outputs:
+            w.maybe_write(self)
+
+    # -- time stepping ----------------------------------------------------------------
+    def critical_dt(self) -> float:
+        """The common time step ``scale * min(critical dt)`` (collective)."""
+        dt = min(b.critical_dt() for b in self.bodies)
+        if self.contact is not None:
+            dt = min(dt, self.contact.critical_dt(self.bodies))
+        dt *= self.dt_scale
+        if self.dt_max is not None:
+            dt = min(dt, self.dt_max)
+        return dt
+
+    def step(self) -> float:
+        """Advance one time step; returns the step taken, s."""
+        self.initialize()
+        n, t = self.step_count, self.t
+        try:
+            for b in self.bodies:
+                b.update_state(self.dt)
+            for b in self.bodies:
+                b.compute_forces(t)
+            if self.contact is not None:
+                self.contact.add_forces(self.bodies)
+            dt_next = self.critical_dt()
+            if not (math.isfinite(dt_next) and dt_next > 0.0):
+                raise SimulationError(
+                    f"step {n}, t = {t:.6e} s: the critical time step is {dt_next!r}")
+            for b in self.bodies:
+                b.check_forces(n, t)
+        except SimulationError:
+            self._fail()
+            raise
+        dt_n = 0.5 * (self.dt + dt_next)
+        for b in self.bodies:
+            b.advance(dt_n, dt_next, t)
+        self.dt = dt_next
+        self.dt_history.append(dt_next)
+        self.t = t + dt_next
+        self.step_count = n + 1
+        for w in self._outputs:
+            w.maybe_write(self)
+        for fn, every in self._hooks:
+            if self.step_count % every == 0:
+                fn(self)
+        return dt_next
+
+    def run(self, t_end: float, *, max_steps: int | None = None,
+            progress: float | None = None) -> "Simulation":
+        """Step until ``t_end`` (s, > current time) or ``max_steps`` steps.
+
+        The last step is shortened to land on ``t_end`` exactly only when that does not
+        exceed the stable step. ``progress``: log a line every that many seconds of wall
+        time (rank 0).
+        """
+        try:
+            t_end = float(t_end)
+        except (TypeError, ValueError):
+            raise TypeError(f"t_end must be a real number, got {t_end!r}") from None
+        if not t_end > self.t:
+            raise ValueError(f"t_end={t_end!r}: must be after the current time t={self.t!r}")
+        if max_steps is not None and int(max_steps) < 1:
+            raise ValueError(f"max_steps={max_steps!r}: must be >= 1")
+        self.initialize()
+        wall0 = last = time.perf_counter()
+        steps0 = self.step_count
+        saved_max = self.dt_max
+        try:
+            while self.t < t_end * (1.0 - 1e-14):
+                if max_steps is not None and self.step_count - steps0 >= max_steps:
+                    break
+                remaining = t_end - self.t
+                self.dt_max = remaining if saved_max is None else min(saved_max, remaining)
+                self.step()
+                now = time.perf_counter()
+                if progress is not None and now - last > progress and self.comm.rank == 0:
+                    rate = (self.step_count - steps0) / (now - wall0)
+                    log.info("t = %.4e s, step %d, dt = %.3e s, %.1f steps/s",
+                             self.t, self.step_count, self.dt, rate)
+                    last = now
+        finally:
+            self.dt_max = saved_max
+        return self
+
+    def close(self) -> None:
+        """Close every output (flushes files)."""
+        for w in self._outputs:
+            w.close()
+
+    def _fail(self) -> None:
+        """On an error: write the last good state where a writer wants it, close outputs."""
+        for w in self._outputs:
+            try:
+                w.write_final(self)
+            except Exception:  # noqa: BLE001 - never mask the original error
+                log.exception("writing the last good output failed")
+        self.close()
+
+    # -- bookkeeping --------------------------------------------------------------------
+    def energies(self) -> dict[str, float]:
+        """Global energies, J: per body and summed (``total = kinetic + internal +
+        contact - external_work``; it stays constant for a conservative system)."""
+        out: dict[str, float] = {}
+        tot: dict[str, float] = {}
+        for b in self.bodies:
+            eb = b.energies()
+            for k, v in eb.items():
+                out[f"{b.name}.{k}"] = v
+                tot[k] = tot.get(k, 0.0) + v
+        if self.contact is not None:
+            for k, v in self.contact.energies().items():
+                out[f"contact.{k}"] = v
+                tot[f"contact_{k}"] = tot.get(f"contact_{k}", 0.0) + v
+        out.update(tot)
+        out["total"] = (tot.get("kinetic", 0.0) + tot.get("internal", 0.0)
+                        + tot.get("contact_energy", 0.0) - tot.get("external_work", 0.0))
+        return out
