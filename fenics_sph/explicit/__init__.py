@@ -1,0 +1,5 @@
+"""Explicit FE dynamics on dolfinx meshes: lumped mass, central difference, UFL forces."""
+
+from fenics_sph.explicit.body import ExplicitBody
+
+__all__ = ["ExplicitBody"]

@@ -1,0 +1,219 @@
+"""Numba kernels of the explicit FE body: pure functions of arrays.
+
+Shapes: ``gradv`` (n, g, g) with g the geometric dimension and n = cells x quadrature
+points (cell-major); ``D``, ``W`` (n, 3, 3); stresses Voigt (n, 6) in the order
+(xx, yy, zz, xy, yz, zx).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numba import njit, prange
+
+TRIANGLE, QUADRILATERAL, TETRAHEDRON, HEXAHEDRON, INTERVAL = 0, 1, 2, 3, 4
+
+
+@njit(cache=True, parallel=True)
+def kinematics(gradv, detj, detj0, rho0, D, W, rho):
+    """Rate of deformation, spin and density at every quadrature point.
+
+    .. math:: D = \\tfrac12 (L + L^T),\\quad W = \\tfrac12 (L - L^T),\\quad
+              \\rho = \\rho_0 \\frac{\\det J_0}{\\det J}
+
+    (theory.md section 3, steps 2-3; the density is exact mass conservation of the
+    quadrature point's volume). Returns the index of the first point whose Jacobian changed
+    sign or vanished (an inverted element), or -1.
+
+    Args:
+        gradv: (n, g, g) velocity gradient L = grad v, 1/s.
+        detj, detj0: (n,) current and reference Jacobian determinants.
+        rho0: reference density, kg/m^3.
+        D, W: (n, 3, 3) outputs, 1/s.
+        rho: (n,) output, kg/m^3.
+    """
+    n, g = gradv.shape[0], gradv.shape[1]
+    bad = n
+    for i in prange(n):
+        for a in range(3):
+            for b in range(3):
+                D[i, a, b] = 0.0
+                W[i, a, b] = 0.0
+        for a in range(g):
+            for b in range(g):
+                D[i, a, b] = 0.5 * (gradv[i, a, b] + gradv[i, b, a])
+                W[i, a, b] = 0.5 * (gradv[i, a, b] - gradv[i, b, a])
+        ratio = detj[i] / detj0[i]
+        if ratio > 1e-12:
+            rho[i] = rho0 * (1.0 / ratio)
+        else:
+            bad = min(bad, i)
+    return -1 if bad == n else bad
+
+
+@njit(cache=True, parallel=True)
+def bulk_viscosity(D, rho, c, length, nqp, q1, q2, q):
+    """DYNA3D bulk viscosity, added to the pressure in compression.
+
+    .. math:: q = \\rho\\, l\\,(Q_1 l\\, \\mathrm{tr}(D)^2 - Q_2\\, c\\, \\mathrm{tr}(D))
+              \\quad\\text{if } \\mathrm{tr}(D) < 0,\\ \\text{else } 0
+
+    Args:
+        D: (n, 3, 3) rate of deformation, 1/s.
+        rho, c: (n,) density (kg/m^3) and wave speed (m/s).
+        length: (ncells,) element length l, m.
+        nqp: quadrature points per cell.
+        q1, q2: quadratic and linear coefficients (1.5 and 0.06 in DYNA3D).
+        q: (n,) output, Pa.
+    """
+    for i in prange(D.shape[0]):
+        tr = D[i, 0, 0] + D[i, 1, 1] + D[i, 2, 2]
+        if tr < 0.0:
+            l = length[i // nqp]
+            q[i] = rho[i] * l * (q1 * l * tr * tr - q2 * c[i] * tr)
+        else:
+            q[i] = 0.0
+
+
+@njit(cache=True, parallel=True)
+def assembly_stress(stress, q, g, out):
+    """The stress the weak form integrates: the in-plane g x g block of ``sigma - q I``.
+
+    Args:
+        stress: (n, 6) Voigt Cauchy stress, Pa.
+        q: (n,) bulk viscosity pressure, Pa.
+        g: geometric dimension (1, 2 or 3).
+        out: (n, g*g) row-major blocks, Pa.
+    """
+    for i in prange(stress.shape[0]):
+        s = stress[i]
+        if g == 1:
+            out[i, 0] = s[0] - q[i]
+        elif g == 2:
+            out[i, 0] = s[0] - q[i]
+            out[i, 1] = s[3]
+            out[i, 2] = s[3]
+            out[i, 3] = s[1] - q[i]
+        else:
+            out[i, 0] = s[0] - q[i]
+            out[i, 1] = s[3]
+            out[i, 2] = s[5]
+            out[i, 3] = s[3]
+            out[i, 4] = s[1] - q[i]
+            out[i, 5] = s[4]
+            out[i, 6] = s[5]
+            out[i, 7] = s[4]
+            out[i, 8] = s[2] - q[i]
+
+
+@njit(cache=True, inline="always")
+def _dist(x, a, b):
+    s = 0.0
+    for k in range(x.shape[1]):
+        d = x[a, k] - x[b, k]
+        s += d * d
+    return np.sqrt(s)
+
+
+@njit(cache=True, inline="always")
+def _quad_area(x, a, b, c, d):
+    """Area of the planar or warped quadrilateral a-b-c-d (cyclic order)."""
+    p0 = x[c, 0] - x[a, 0]
+    p1 = x[c, 1] - x[a, 1]
+    p2 = x[c, 2] - x[a, 2]
+    r0 = x[d, 0] - x[b, 0]
+    r1 = x[d, 1] - x[b, 1]
+    r2 = x[d, 2] - x[b, 2]
+    c0 = p1 * r2 - p2 * r1
+    c1 = p2 * r0 - p0 * r2
+    c2 = p0 * r1 - p1 * r0
+    return 0.5 * np.sqrt(c0 * c0 + c1 * c1 + c2 * c2)
+
+
+@njit(cache=True, inline="always")
+def _tri_area(x, a, b, c):
+    p0 = x[b, 0] - x[a, 0]
+    p1 = x[b, 1] - x[a, 1]
+    p2 = x[b, 2] - x[a, 2]
+    r0 = x[c, 0] - x[a, 0]
+    r1 = x[c, 1] - x[a, 1]
+    r2 = x[c, 2] - x[a, 2]
+    c0 = p1 * r2 - p2 * r1
+    c1 = p2 * r0 - p0 * r2
+    c2 = p0 * r1 - p1 * r0
+    return 0.5 * np.sqrt(c0 * c0 + c1 * c1 + c2 * c2)
+
+
+@njit(cache=True, parallel=True)
+def cell_lengths(x, cells, volume, kind, out):
+    """Characteristic element length for the critical time step, m.
+
+    Simplices: the smallest altitude ``d V / max facet``; quadrilaterals: ``A / max
+    diagonal``; hexahedra: ``V / max face area`` (DYNA3D); intervals: the length.
+    Vertex numbering is dolfinx's (tensor-product order for quadrilaterals/hexahedra).
+
+    Args:
+        x: (nnodes, 3) node coordinates, m.
+        cells: (ncells, nverts) geometry dofmap.
+        volume: (ncells,) cell volumes (areas in 2D), m^3.
+        kind: cell kind code (TRIANGLE, ...).
+        out: (ncells,) output.
+    """
+    for c in prange(cells.shape[0]):
+        v = cells[c]
+        if kind == INTERVAL:
+            out[c] = abs(volume[c])
+        elif kind == TRIANGLE:
+            m = max(_dist(x, v[0], v[1]), max(_dist(x, v[1], v[2]), _dist(x, v[0], v[2])))
+            out[c] = 2.0 * volume[c] / m
+        elif kind == QUADRILATERAL:
+            m = max(_dist(x, v[0], v[3]), _dist(x, v[1], v[2]))
+            out[c] = volume[c] / m
+        elif kind == TETRAHEDRON:
+            m = max(max(_tri_area(x, v[1], v[2], v[3]), _tri_area(x, v[0], v[2], v[3])),
+                    max(_tri_area(x, v[0], v[1], v[3]), _tri_area(x, v[0], v[1], v[2])))
+            out[c] = 3.0 * volume[c] / m
+        else:
+            m = max(max(_quad_area(x, v[0], v[1], v[3], v[2]),
+                        _quad_area(x, v[4], v[5], v[7], v[6])),
+                    max(max(_quad_area(x, v[0], v[1], v[5], v[4]),
+                            _quad_area(x, v[2], v[3], v[7], v[6])),
+                        max(_quad_area(x, v[0], v[2], v[6], v[4]),
+                            _quad_area(x, v[1], v[3], v[7], v[5]))))
+            out[c] = volume[c] / m
+
+
+@njit(cache=True)
+def critical_dt(length, c, D, nqp, q1, q2):
+    """Smallest element time step ``l / (Q + sqrt(Q^2 + c^2))``, s.
+
+    ``Q = Q2 c + Q1 l |tr D|`` in compression accounts for the bulk viscosity (DYNA3D);
+    without compression it is ``l / c``. Returns (dt, cell index).
+    """
+    best = np.inf
+    where = -1
+    for i in range(c.shape[0]):
+        cell = i // nqp
+        l = length[cell]
+        tr = D[i, 0, 0] + D[i, 1, 1] + D[i, 2, 2]
+        qv = 0.0
+        if tr < 0.0:
+            qv = q2 * c[i] + q1 * l * abs(tr)
+        dt = l / (qv + np.sqrt(qv * qv + c[i] * c[i]))
+        if dt < best:
+            best = dt
+            where = cell
+    return best, where
+
+
+@njit(cache=True)
+def sum_power(stress, q, D, w):
+    """``sum_i w_i (sigma_i : D_i)`` and ``sum_i w_i q_i tr(D_i)`` (W when w is a volume)."""
+    p = 0.0
+    pq = 0.0
+    for i in range(stress.shape[0]):
+        d = D[i]
+        s = stress[i]
+        p += w[i] * (s[0] * d[0, 0] + s[1] * d[1, 1] + s[2] * d[2, 2]
+                     + 2.0 * (s[3] * d[0, 1] + s[4] * d[1, 2] + s[5] * d[0, 2]))
+        pq += w[i] * q[i] * (d[0, 0] + d[1, 1] + d[2, 2])
+    return p, pq

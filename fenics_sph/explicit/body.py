@@ -1,0 +1,582 @@
+"""An FE body integrated explicitly: lumped mass, central difference, updated Lagrangian.
+
+References: thesis ch. 2.7 (Fig. 2.2) and ch. 4.2 (the structure of DYNA3D);
+theory.md sections 2-3.
+"""
+
+from __future__ import annotations
+
+import inspect
+import math
+from typing import Callable, Sequence
+
+import numpy as np
+import ufl
+from mpi4py import MPI
+
+import dolfinx
+import dolfinx.fem as fem
+
+from fenics_sph import _compat
+from fenics_sph.explicit import _kernels
+from fenics_sph.materials.base import Material
+from fenics_sph.simulation import SimulationError
+
+__all__ = ["ExplicitBody"]
+
+_KIND = {"triangle": _kernels.TRIANGLE, "quadrilateral": _kernels.QUADRILATERAL,
+         "tetrahedron": _kernels.TETRAHEDRON, "hexahedron": _kernels.HEXAHEDRON,
+         "interval": _kernels.INTERVAL}
+
+Marker = Callable[[np.ndarray], np.ndarray]
+
+
+def _as_marker(where, name="where") -> Marker:
+    if not callable(where):
+        raise TypeError(f"{name} must be a function of x (shape (3, n)) returning a bool "
+                        f"array, got {where!r}")
+    return where
+
+
+class _VelocityBC:
+    """A prescribed velocity on a set of P1 nodes (blocks)."""
+
+    def __init__(self, where, value, until, components, kind):
+        self.where = where
+        self.value = value
+        self.until = until
+        self.components = components
+        self.kind = kind          # "velocity" | "fixed" | "symmetry"
+        self.nodes = None         # local node (block) indices, owned and ghost
+        self.normal = None
+
+
+class ExplicitBody:
+    """A dolfinx mesh integrated in time with lumped mass and central differences.
+
+    The displacement, velocity and acceleration are P1 (Q1) vector Functions; the Cauchy
+    stress lives at the quadrature points and enters the internal force through the UFL
+    form ``inner(sigma_q, grad(w)) * dx`` on the current configuration (updated
+    Lagrangian: the mesh geometry moves with the body). Strain rate and spin come from
+    ``grad(v)`` evaluated at the quadrature points at the half-step configuration; the
+    stress update is objective (Jaumann) and done by ``material`` on arrays of states.
+    Two-dimensional meshes are in plane strain.
+
+    Args:
+        mesh: a dolfinx mesh of intervals, triangles, quadrilaterals, tetrahedra or
+            hexahedra (affine P1/Q1 geometry), coordinates in m.
+        material: a :class:`fenics_sph.materials.Material`.
+        quadrature_degree: degree of the quadrature rule of the internal force (default 1
+            on simplices, exact for P1; 2 on quadrilaterals/hexahedra, the 2x2(x2) rule).
+        name: the body's name (unique within a Simulation).
+        bulk_viscosity: (Q1, Q2) quadratic and linear bulk-viscosity coefficients (DYNA3D
+            defaults 1.5, 0.06); (0, 0) switches it off.
+
+    Attributes:
+        u, v, a: displacement (m), velocity (m/s), acceleration (m/s^2) Functions.
+        mass: lumped nodal mass (kg), a Function of the same space (every component).
+        force: total nodal force (N) of the current step, f_ext - f_int (+ contact).
+        state: the :class:`~fenics_sph.materials.MaterialState` of the owned quadrature
+            points, cell-major (cell, point).
+        sigma_q: the quadrature-space Function of the stress the weak form integrates.
+    """
+
+    def __init__(self, mesh, material: Material, *, quadrature_degree: int | None = None,
+                 name: str = "fe", bulk_viscosity: tuple[float, float] = (1.5, 0.06)):
+        if not isinstance(material, Material):
+            raise TypeError(f"material must be a fenics_sph.materials.Material, got {material!r}")
+        if not hasattr(mesh, "geometry") or not hasattr(mesh, "topology"):
+            raise TypeError(f"mesh must be a dolfinx mesh, got {type(mesh).__name__}")
+        cname = _compat.cell_name(mesh)
+        if cname not in _KIND:
+            raise ValueError(f"mesh: cell type {cname!r} is not supported; use one of "
+                             f"{sorted(_KIND)}")
+        tdim, gdim = mesh.topology.dim, mesh.geometry.dim
+        if tdim != gdim:
+            raise ValueError(f"mesh: topological dimension {tdim} differs from the geometric "
+                             f"dimension {gdim}; give a mesh with gdim == tdim")
+        if quadrature_degree is None:
+            quadrature_degree = 1 if cname in ("interval", "triangle", "tetrahedron") else 2
+        if int(quadrature_degree) != quadrature_degree or not 1 <= quadrature_degree <= 8:
+            raise ValueError(f"quadrature_degree={quadrature_degree!r}: must be an integer "
+                             "in [1, 8]")
+        q1, q2 = (float(c) for c in bulk_viscosity)
+        if q1 < 0.0 or q2 < 0.0:
+            raise ValueError(f"bulk_viscosity={bulk_viscosity!r}: coefficients must be >= 0")
+        self.name = str(name)
+        self.mesh = mesh
+        self.comm = mesh.comm
+        self.material = material
+        self.quadrature_degree = int(quadrature_degree)
+        self.gdim = gdim
+        self.cell_type = cname
+        self._kind = _KIND[cname]
+        self._q1, self._q2 = q1, q2
+
+        V = _compat.vector_space(mesh, 1)
+        self.V = V
+        self.u = fem.Function(V, name="displacement")
+        self.v = fem.Function(V, name="velocity")
+        self.a = fem.Function(V, name="acceleration")
+        self.mass = fem.Function(V, name="mass")
+        self.force = fem.Function(V, name="force")
+        self._f_int = fem.Function(V)
+        self._f_ext = fem.Function(V)
+        imap = V.dofmap.index_map
+        self._n_owned_nodes = imap.size_local
+        self._n_owned = imap.size_local * gdim  # owned dof entries in x.array
+
+        cmap = mesh.topology.index_map(tdim)
+        self.num_cells = cmap.size_local
+        self._cells = np.arange(self.num_cells, dtype=np.int32)
+        q = self.quadrature_degree
+        pts, wts = _compat.quadrature_points(mesh, q)
+        self._qweights = wts
+        self.nqp = len(wts)
+        self.Q = _compat.quadrature_space(mesh, q, (gdim, gdim))
+        self.sigma_q = fem.Function(self.Q, name="stress_q")
+        qdofs = _compat.dofmap_list(self.Q)[: self.num_cells]
+        if qdofs.shape[1] != self.nqp:
+            raise RuntimeError("quadrature space and rule disagree")  # pragma: no cover
+        self._qdofs = qdofs.ravel()
+        self._grad_expr = _compat.expression(ufl.grad(self.v), pts, mesh)
+        self._detj_expr = _compat.expression(ufl.JacobianDeterminant(mesh), pts, mesh)
+        self._dx = ufl.dx(domain=mesh, metadata={"quadrature_degree": q,
+                                                 "quadrature_scheme": "default"})
+        w = ufl.TestFunction(V)
+        self._w = w
+        self._f_int_form = fem.form(ufl.inner(self.sigma_q, ufl.grad(w)) * self._dx)
+
+        # geometry node <-> P1 node (block) map; P1 on an affine mesh shares the numbering
+        gd = _compat.geometry_dofmap(mesh)
+        vd = _compat.dofmap_list(V)
+        self._gdofs = gd
+        node_of_geom = np.empty(mesh.geometry.x.shape[0], dtype=np.int64)
+        node_of_geom[gd.ravel()] = vd.ravel()
+        self._node_of_geom = node_of_geom
+        self._X0 = mesh.geometry.x.copy()
+        self._X0_nodes = V.tabulate_dof_coordinates().copy()  # reference node coordinates
+        if not np.allclose(self._X0_nodes[node_of_geom], self._X0):
+            raise ValueError("mesh: only affine (P1/Q1) geometry is supported")
+
+        n = self.num_cells * self.nqp
+        self.state = material.create_state(n)
+        self._D = np.zeros((n, 3, 3))
+        self._W = np.zeros((n, 3, 3))
+        self._q = np.zeros(n)
+        self._c = material.wave_speed(self.state)
+        self._length = np.zeros(self.num_cells)
+        self._sig_asm = np.zeros((n, gdim * gdim))
+        self._detj0 = self._eval_detj()
+        self._qp_mass = material.rho0 * np.abs(self._detj0) * np.tile(wts, self.num_cells)
+        self._check_mesh()
+        self._update_lengths(self._detj0)
+
+        self._bcs: list[_VelocityBC] = []
+        self._gravity = np.zeros(gdim)
+        self._point_masses: list[tuple[Marker, float]] = []
+        self._tractions: list = []
+        self._nonreflecting: list = []
+        self._ext_forms: list = []
+        self._facet_tags = None
+        self._initialized = False
+        self._step = 0
+        self._t = 0.0
+        self._v_prev = None          # v^(n-1/2), owned entries
+        self.external_work = 0.0     # local accumulators (owned), reduced in energies()
+        self.viscous_work = 0.0
+
+    # -- set-up: boundary conditions and loads ---------------------------------------
+    def prescribe_velocity(self, where: Marker, value, until: float | None = None,
+                           components: Sequence[int] | None = None) -> None:
+        """Prescribe the velocity (m/s) of the nodes where ``where(x)`` is True.
+
+        Args:
+            where: marker function of the coordinates ``x`` (shape (3, n)) -> bool (n,).
+            value: a constant vector (gdim), a function ``value(t)`` returning one, or a
+                function ``value(x, t)`` returning an array (gdim, n) (per node).
+            until: release the constraint after this time, s (default: never).
+            components: the constrained components (default all gdim).
+        """
+        comps = tuple(range(self.gdim)) if components is None else tuple(int(c) for c in
+                                                                           components)
+        if any(not 0 <= c < self.gdim for c in comps):
+            raise ValueError(f"components={components!r}: each must be in [0, {self.gdim})")
+        if not callable(value):
+            val = np.asarray(value, dtype=float).ravel()
+            if val.shape != (self.gdim,):
+                raise ValueError(f"value={value!r}: give {self.gdim} components (m/s)")
+        if until is not None and not float(until) > 0.0:
+            raise ValueError(f"until={until!r}: must be > 0 s")
+        self._bcs.append(_VelocityBC(_as_marker(where), value, until, comps, "velocity"))
+
+    def initial_velocity(self, value) -> None:
+        """Set the initial velocity (m/s): a constant vector (gdim) or a function ``value(x)``
+        of the coordinates (3, n) returning an array (gdim, n). Call before the first step."""
+        g = self.gdim
+        vb = self.v.x.array.reshape(-1, g)
+        if callable(value):
+            x = self._dof_coordinates().T
+            vals = np.asarray(value(x), dtype=float)
+            if vals.shape != (g, x.shape[1]):
+                raise ValueError(f"value: the function must return shape ({g}, n), got "
+                                 f"{vals.shape}")
+            vb[:] = vals.T
+        else:
+            val = np.asarray(value, dtype=float).ravel()
+            if val.shape != (g,):
+                raise ValueError(f"value={value!r}: give {g} components (m/s)")
+            vb[:] = val
+        if not np.all(np.isfinite(vb)):
+            raise ValueError("value: the initial velocity must be finite")
+
+    def fix(self, where: Marker) -> None:
+        """Hold the nodes where ``where(x)`` is True fixed (zero velocity)."""
+        self._bcs.append(_VelocityBC(_as_marker(where), np.zeros(self.gdim), None,
+                                     tuple(range(self.gdim)), "fixed"))
+
+    def symmetry_plane(self, where: Marker, normal: Sequence[float]) -> None:
+        """A symmetry plane: zero normal velocity at the nodes where ``where(x)`` is True.
+
+        Args:
+            where: marker function of ``x`` (3, n).
+            normal: the plane's normal (gdim components, normalised here).
+        """
+        nrm = np.asarray(normal, dtype=float).ravel()
+        if nrm.shape != (self.gdim,) or not np.linalg.norm(nrm) > 0.0:
+            raise ValueError(f"normal={normal!r}: give a non-zero vector of {self.gdim} "
+                             "components")
+        bc = _VelocityBC(_as_marker(where), None, None, None, "symmetry")
+        bc.normal = nrm / np.linalg.norm(nrm)
+        self._bcs.append(bc)
+
+    def body_force(self, g: Sequence[float]) -> None:
+        """A uniform body acceleration (gravity), m/s^2, gdim components."""
+        g = np.asarray(g, dtype=float).ravel()
+        if g.shape != (self.gdim,) or not np.all(np.isfinite(g)):
+            raise ValueError(f"g={g!r}: give {self.gdim} finite components (m/s^2)")
+        self._gravity = self._gravity + g
+
+    def traction(self, where: Marker, value) -> None:
+        """A surface traction (Pa) on the boundary facets where ``where(x)`` is True.
+
+        Args:
+            where: marker function of ``x`` (3, n), true on all vertices of the facets.
+            value: a constant vector (gdim) or a function ``value(t)`` returning one; the
+                traction acts per unit current area.
+        """
+        if not callable(value):
+            val = np.asarray(value, dtype=float).ravel()
+            if val.shape != (self.gdim,):
+                raise ValueError(f"value={value!r}: give {self.gdim} components (Pa)")
+        self._tractions.append((_as_marker(where), value))
+
+    def non_reflecting(self, where: Marker) -> None:
+        """A non-reflecting (impedance) boundary on the facets where ``where(x)`` is True.
+
+        The traction ``t = -rho (c_p v_n n + c_s v_t)`` absorbs plane waves at normal
+        incidence (Lysmer-Kuhlemeyer); ``c_p``, ``c_s`` from the material's elastic
+        constants (``c_s = 0`` for a fluid).
+        """
+        self._nonreflecting.append(_as_marker(where))
+
+    def point_mass(self, where: Marker, mass: float) -> None:
+        """Add ``mass`` kg, shared equally, to the nodes where ``where(x)`` is True
+        (ballast)."""
+        m = float(mass)
+        if not m > 0.0:
+            raise ValueError(f"mass={mass!r}: must be > 0 kg")
+        self._point_masses.append((_as_marker(where), m))
+
+    # -- helpers ------------------------------------------------------------------------
+    def _dof_coordinates(self) -> np.ndarray:
+        """Reference coordinates of the P1 nodes (owned then ghost), (n, 3)."""
+        return self._X0_nodes
+
+    def _select_nodes(self, where, what: str) -> np.ndarray:
+        x = self._dof_coordinates().T
+        mask = np.asarray(where(x), dtype=bool)
+        if mask.shape != (x.shape[1],):
+            raise ValueError(f"{what}: the marker must return a bool array of shape (n,), "
+                             f"got shape {mask.shape}")
+        nodes = np.flatnonzero(mask)
+        n_owned = int(np.count_nonzero(nodes < self._n_owned_nodes))
+        if self.comm.allreduce(n_owned, op=MPI.SUM) == 0:
+            raise ValueError(f"{what}: the marker selects no node of body {self.name!r}")
+        return nodes
+
+    def _eval_detj(self) -> np.ndarray:
+        return _compat.eval_expression(self._detj_expr, self.mesh, self._cells).ravel().copy()
+
+    def _check_mesh(self) -> None:
+        d = self._detj0.reshape(self.num_cells, self.nqp)
+        vol = np.abs(d) @ self._qweights
+        scale = np.max(vol) if vol.size else 0.0
+        scale = self.comm.allreduce(scale, op=MPI.MAX)
+        bad = np.flatnonzero((np.abs(d).min(axis=1) <= 1e-10 * scale)
+                             | (np.sign(d).min(axis=1) != np.sign(d).max(axis=1)))
+        nbad = self.comm.allreduce(len(bad), op=MPI.SUM)
+        if nbad:
+            msg = f"mesh: {nbad} degenerate or inverted cell(s)"
+            if len(bad):
+                g = self.mesh.topology.index_map(self.mesh.topology.dim).local_range[0]
+                c = bad[0]
+                x = self._X0[self._gdofs[c]].mean(axis=0)
+                msg += f", e.g. cell {g + c} at {x.tolist()} (Jacobian determinant " \
+                       f"{d[c].tolist()})"
+            raise ValueError(msg)
+
+    def _set_geometry(self, u: np.ndarray) -> None:
+        g = self.gdim
+        x = self.mesh.geometry.x
+        x[:, :g] = self._X0[:, :g] + u.reshape(-1, g)[self._node_of_geom]
+
+    def _update_lengths(self, detj: np.ndarray) -> None:
+        vol = np.abs(detj.reshape(self.num_cells, self.nqp)) @ self._qweights
+        _kernels.cell_lengths(self.mesh.geometry.x, self._gdofs[: self.num_cells], vol,
+                              self._kind, self._length)
+
+    def _wave_speeds(self) -> tuple[float, float]:
+        """(c_p, c_s) of the material at its reference state, for impedance boundaries."""
+        m = self.material
+        if hasattr(m, "lam") and hasattr(m, "mu"):
+            return (math.sqrt((m.lam + 2 * m.mu) / m.rho0), math.sqrt(m.mu / m.rho0))
+        c = float(np.max(m.wave_speed(m.create_state(1))))
+        return c, 0.0
+
+    # -- protocol -------------------------------------------------------------------------
+    def initialize(self, t: float) -> None:
+        """Resolve the boundary markers, assemble the lumped mass (collective)."""
+        if self._initialized:
+            return
+        self._t = float(t)
+        g = self.gdim
+        for bc in self._bcs:
+            bc.nodes = self._select_nodes(bc.where, f"{bc.kind} boundary 'where'")
+        # lumped mass: row sum of the consistent mass matrix, m_i = int rho0 N_i dx
+        ones = fem.Constant(self.mesh, np.ones(g))
+        mform = fem.form(self.material.rho0 * ufl.inner(ones, self._w) * self._dx)
+        marr = self.mass.x.array
+        marr[:] = 0.0
+        fem.assemble_vector(marr, mform)
+        for where, m in self._point_masses:
+            nodes = self._select_nodes(where, "point_mass 'where'")
+            owned = nodes[nodes < self._n_owned_nodes]
+            ntot = self.comm.allreduce(len(owned), op=MPI.SUM)
+            for c in range(g):
+                marr[owned * g + c] += m / ntot
+        _compat.scatter_reverse_add(self.mass.x)
+        _compat.scatter_forward(self.mass.x)
+        mo = marr[: self._n_owned]
+        if mo.size and not np.all(mo > 0.0):
+            raise ValueError(f"body {self.name!r}: a node has no mass")
+        self._gravity_force = (marr.reshape(-1, g) * self._gravity).ravel()
+        # tractions and impedance boundaries: facet tags and forms on the current geometry
+        fdim = self.mesh.topology.dim - 1
+        forms = []
+        facets_all, values_all = [], []
+        for k, (where, value) in enumerate(self._tractions):
+            facets = _compat.locate_boundary_facets(self.mesh, where)
+            if self.comm.allreduce(len(facets), op=MPI.SUM) == 0:
+                raise ValueError("traction 'where': the marker selects no boundary facet of "
+                                 f"body {self.name!r}")
+            facets_all.append(facets)
+            values_all.append(np.full(len(facets), k + 1, dtype=np.int32))
+        nt = len(self._tractions)
+        for k, where in enumerate(self._nonreflecting):
+            facets = _compat.locate_boundary_facets(self.mesh, where)
+            if self.comm.allreduce(len(facets), op=MPI.SUM) == 0:
+                raise ValueError("non_reflecting 'where': the marker selects no boundary "
+                                 f"facet of body {self.name!r}")
+            facets_all.append(facets)
+            values_all.append(np.full(len(facets), nt + k + 1, dtype=np.int32))
+        self._traction_consts = []
+        if facets_all:
+            ent = np.concatenate(facets_all)
+            val = np.concatenate(values_all)
+            ent, first = np.unique(ent, return_index=True)
+            self._facet_tags = _compat.meshtags(self.mesh, fdim, ent, val[first])
+            ds = ufl.Measure("ds", domain=self.mesh, subdomain_data=self._facet_tags)
+            for k, (where, value) in enumerate(self._tractions):
+                const = fem.Constant(self.mesh, np.zeros(g))
+                self._traction_consts.append((const, value))
+                forms.append(ufl.inner(const, self._w) * ds(k + 1))
+            if self._nonreflecting:
+                cp, cs = self._wave_speeds()
+                n = ufl.FacetNormal(self.mesh)
+                rho = self.material.rho0
+                vn = ufl.inner(self.v, n)
+                vt = self.v - vn * n
+                for k in range(len(self._nonreflecting)):
+                    forms.append(-rho * (cp * vn * ufl.inner(n, self._w)
+                                         + cs * ufl.inner(vt, self._w)) * ds(nt + k + 1))
+        self._ext_form = fem.form(sum(forms[1:], forms[0])) if forms else None
+        self._initialized = True
+        self._apply_bcs(self.v.x.array, self._t)
+        _compat.scatter_forward(self.v.x)
+
+    def update_state(self, dt: float) -> None:
+        """Strain rate and spin at x^(n-1/2) from v^(n-1/2); stress to sigma^n (collective)."""
+        dt = float(dt)
+        if dt > 0.0:
+            self._set_geometry(self.u.x.array - 0.5 * dt * self.v.x.array)
+        n, g = self.num_cells * self.nqp, self.gdim
+        gradv = _compat.eval_expression(self._grad_expr, self.mesh, self._cells)
+        gradv = gradv.reshape(n, g, g)
+        detj = self._eval_detj()
+        st = self.state
+        bad = _kernels.kinematics(gradv, detj, self._detj0, self.material.rho0,
+                                  self._D, self._W, st.rho)
+        self._update_lengths(detj)
+        if dt > 0.0:
+            self._set_geometry(self.u.x.array)
+        self._raise_if(bad >= 0, lambda: self._where_qp(bad, "inverted (its Jacobian "
+                                                        "determinant changed sign)"))
+        self._c = self.material.update(st, self._D, self._W, dt)
+        self._raise_if(not np.all(np.isfinite(st.stress)),
+                       lambda: self._where_qp(int(np.flatnonzero(~np.isfinite(
+                           st.stress).all(axis=1))[0]), "has a non-finite stress"))
+        if self._q1 > 0.0 or self._q2 > 0.0:
+            _kernels.bulk_viscosity(self._D, st.rho, self._c, self._length, self.nqp,
+                                    self._q1, self._q2, self._q)
+            if dt > 0.0:
+                vol = np.abs(detj) * np.tile(self._qweights, self.num_cells)
+                _, pq = _kernels.sum_power(st.stress, self._q, self._D, vol)
+                self.viscous_work -= dt * pq
+        _kernels.assembly_stress(st.stress, self._q, g, self._sig_asm)
+        self.sigma_q.x.array.reshape(-1, g * g)[self._qdofs] = self._sig_asm
+
+    def compute_forces(self, t: float) -> None:
+        """force := f_ext - f_int at x^n, t^n (collective)."""
+        fi = self._f_int.x.array
+        fi[:] = 0.0
+        fem.assemble_vector(fi, self._f_int_form)
+        _compat.scatter_reverse_add(self._f_int.x)
+        fe = self._f_ext.x.array
+        fe[:] = self._gravity_force
+        if self._ext_form is not None:
+            for const, value in self._traction_consts:
+                const.value[:] = value(t) if callable(value) else value
+            fe[self._n_owned:] = 0.0
+            fem.assemble_vector(fe, self._ext_form)
+            _compat.scatter_reverse_add(self._f_ext.x)
+        self.force.x.array[:] = fe - fi
+
+    def critical_dt(self) -> float:
+        """``min_e l_e / c_e`` with the bulk-viscosity correction, s (collective MIN)."""
+        if self.num_cells:
+            dt, _ = _kernels.critical_dt(self._length, self._c, self._D, self.nqp,
+                                         self._q1, self._q2)
+        else:
+            dt = math.inf
+        return self.comm.allreduce(dt, op=MPI.MIN)
+
+    def check_forces(self, step: int, t: float) -> None:
+        f = self.force.x.array[: self._n_owned]
+        ok = bool(np.all(np.isfinite(f)))
+        if not self.comm.allreduce(not ok, op=MPI.LOR):
+            return
+        msg = f"body {self.name!r}: non-finite nodal force at step {step}, t = {t:.6e} s"
+        if not ok:
+            i = int(np.flatnonzero(~np.isfinite(f))[0]) // self.gdim
+            x = self._dof_coordinates()[i]
+            msg += f", node at {x.tolist()}"
+        raise SimulationError(msg)
+
+    def advance(self, dt_n: float, dt_next: float, t: float) -> None:
+        """a = f/m, v^(n+1/2) = v^(n-1/2) + dt_n a, boundary conditions, x^(n+1)."""
+        no = self._n_owned
+        v = self.v.x.array
+        m = self.mass.x.array[:no]
+        v_old = v[:no].copy()
+        self._v_prev = v_old
+        v_new = v_old + dt_n * self.force.x.array[:no] / m
+        v_free = v_new.copy()
+        v[:no] = v_new
+        self._apply_bcs(v, t + 0.5 * dt_next, owned_only=True)
+        v_new = v[:no]
+        v_avg = 0.5 * (v_old + v_new)
+        self.external_work += dt_n * float(self._f_ext.x.array[:no] @ v_avg)
+        self.external_work += float((m * (v_new - v_free)) @ v_avg)
+        if dt_n > 0.0:
+            self.a.x.array[:no] = (v_new - v_old) / dt_n
+        _compat.scatter_forward(self.v.x)
+        _compat.scatter_forward(self.a.x)
+        self.u.x.array[:] += dt_next * v
+        self._set_geometry(self.u.x.array)
+        self._t = t + dt_next
+        self._step += 1
+
+    def _apply_bcs(self, v: np.ndarray, t: float, owned_only: bool = False) -> None:
+        g = self.gdim
+        vb = v.reshape(-1, g)
+        for bc in self._bcs:
+            nodes = bc.nodes
+            if owned_only:
+                nodes = nodes[nodes < self._n_owned_nodes]
+            if bc.kind == "symmetry":
+                vn = vb[nodes] @ bc.normal
+                vb[nodes] -= np.outer(vn, bc.normal)
+                continue
+            if bc.until is not None and t > bc.until:
+                continue
+            val = bc.value
+            if callable(val):
+                if len(inspect.signature(val).parameters) >= 2:
+                    x = self._current_node_coordinates(nodes)
+                    vals = np.asarray(val(x, t), dtype=float).reshape(g, -1)
+                    for c in bc.components:
+                        vb[nodes, c] = vals[c]
+                    continue
+                val = np.asarray(val(t), dtype=float).ravel()
+            for c in bc.components:
+                vb[nodes, c] = val[c]
+
+    def _current_node_coordinates(self, nodes: np.ndarray) -> np.ndarray:
+        """Current coordinates (3, len(nodes)) of P1 nodes."""
+        X = self._dof_coordinates()[nodes].T.copy()
+        X[: self.gdim] += self.u.x.array.reshape(-1, self.gdim)[nodes].T
+        return X
+
+    def _raise_if(self, local_bad: bool, describe: Callable[[], str]) -> None:
+        if not self.comm.allreduce(bool(local_bad), op=MPI.LOR):
+            return
+        where = describe() if local_bad else "on another rank"
+        raise SimulationError(f"body {self.name!r}, step {self._step}, t = {self._t:.6e} s: "
+                              f"{where}")
+
+    def _where_qp(self, i: int, what: str) -> str:
+        c = i // self.nqp
+        g0 = self.mesh.topology.index_map(self.mesh.topology.dim).local_range[0]
+        x = self.mesh.geometry.x[self._gdofs[c]].mean(axis=0)
+        return f"cell {g0 + c} at {x.tolist()} {what}"
+
+    # -- bookkeeping ------------------------------------------------------------------------
+    def energies(self) -> dict[str, float]:
+        """Global energies, J (collective) at the last full step t^n.
+
+        ``kinetic`` is ``1/2 sum m v^(n-1/2) . v^(n+1/2)``, the kinetic energy the central
+        difference scheme conserves exactly with the strain energy in linear elasticity at
+        constant time step; ``internal`` is the stored energy plus the bulk-viscosity heat;
+        ``external_work`` the work of loads and constraints; ``viscous_work`` the heat.
+        """
+        no = self._n_owned
+        v = self.v.x.array[:no]
+        vp = v if self._v_prev is None else self._v_prev
+        ke = 0.5 * float(self.mass.x.array[:no] @ (v * vp))
+        ie = float(self._qp_mass @ self.state.e)
+        loc = np.array([ke, ie, self.external_work, self.viscous_work])
+        tot = np.zeros_like(loc)
+        self.comm.Allreduce(loc, tot, op=MPI.SUM)
+        return {"kinetic": tot[0], "internal": tot[1] + tot[3], "external_work": tot[2],
+                "viscous_work": tot[3]}
+
+    def total_mass(self) -> float:
+        """Total lumped mass of the body, kg (collective; one component)."""
+        m = self.mass.x.array[: self._n_owned : self.gdim]
+        return self.comm.allreduce(float(m.sum()), op=MPI.SUM)
+
+    def stress_cells(self) -> np.ndarray:
+        """Cell-averaged Cauchy stress (num_cells, 6) Voigt, Pa (owned cells)."""
+        s = self.state.stress.reshape(self.num_cells, self.nqp, 6)
+        return np.einsum("cqk,q->ck", s, self._qweights) / self._qweights.sum()
