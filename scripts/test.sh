@@ -1,0 +1,19 @@
+#!/usr/bin/env bash
+# The test command: set-up if needed, the serial suite, then the MPI tests on 2 ranks.
+# Fails if either fails. Tests marked `slow` are left out (run them with -m slow).
+set -uo pipefail
+source "$(dirname "${BASH_SOURCE[0]}")/setup.sh" || exit 1
+cd "$ROOT"
+export CI="${CI:-1}"
+
+echo "== serial suite"
+"$PY" -m pytest -q -p no:cacheprovider tests "$@"
+serial=$?
+
+echo "== MPI tests, mpirun -n 2"
+mpirun -n 2 --oversubscribe "$PY" -m pytest -q -p no:cacheprovider -m "mpi and not slow" tests "$@"
+parallel=$?
+[ $parallel -eq 5 ] && { echo "no MPI tests collected"; parallel=0; }
+
+echo "serial: exit $serial, mpirun -n 2: exit $parallel"
+[ $serial -eq 0 ] && [ $parallel -eq 0 ]
