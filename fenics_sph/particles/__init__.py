@@ -1,0 +1,21 @@
+"""The SPH subsystem: particle arrays, kernels, neighbour search and the particle body.
+
+Imports only :mod:`fenics_sph.materials` (knows no mesh and no contact).
+"""
+
+from fenics_sph.particles.body import ParticleBody
+from fenics_sph.particles.kernels import (KERNELS, NeighbourList, kernel_gradient, kernel_value,
+                                          neighbours)
+from fenics_sph.particles.operators import correction_matrices, sph_gradient, shepard_sum
+
+__all__ = [
+    "KERNELS",
+    "NeighbourList",
+    "ParticleBody",
+    "correction_matrices",
+    "kernel_gradient",
+    "kernel_value",
+    "neighbours",
+    "shepard_sum",
+    "sph_gradient",
+]

@@ -1,0 +1,706 @@
+r"""Numba kernels of the SPH subsystem: pure functions of arrays and scalars.
+
+Conventions shared by every kernel (theory.md sections 1-4):
+
+* positions ``x`` and velocities ``v`` are ``(n, dim)`` float64 arrays, ``dim`` in 1, 2, 3;
+  the first ``n_owned`` rows are owned particles, the rows after them ghosts (symmetry
+  mirrors now, MPI halo copies later). Kernels write only rows ``< n_owned``;
+* a neighbour list is CSR-like: the neighbours of query ``i`` are
+  ``idx[offsets[i]:offsets[i + 1]]`` (indices into the source arrays), self included;
+* the pair smoothing length is ``h_ij = (h_i + h_j)/2`` (``hrule = 0``) or
+  ``max(h_i, h_j)`` (``hrule = 1``); both kernels have support radius ``2 h``;
+* ``grad_i W_ij = dW/dr(r_ij, h_ij) (x_i - x_j)/r_ij``;
+* stresses are Voigt ``(n, 6)`` (xx, yy, zz, xy, yz, zx), Cauchy, tension positive;
+* kernel kinds: 0 = cubic B-spline, 1 = Wendland C2.
+
+Loops over particles use ``prange`` only where each iteration writes its own row (gathers).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numba import njit, prange
+
+CUBIC = 0
+WENDLAND = 1
+
+# Voigt index of the tensor component (a, b)
+_VA = np.array([[0, 3, 5], [3, 1, 4], [5, 4, 2]], dtype=np.int64)
+
+
+# ---------------------------------------------------------------------------------------
+# smoothing kernels
+# ---------------------------------------------------------------------------------------
+@njit(cache=True, inline="always")
+def kernel_w(kind, dim, r, h):
+    """Kernel value ``W(r, h)``, 1/m^dim (support radius 2h for both kinds)."""
+    q = r / h
+    if kind == CUBIC:
+        if dim == 1:
+            s = 2.0 / 3.0 / h
+        elif dim == 2:
+            s = 10.0 / (7.0 * np.pi * h * h)
+        else:
+            s = 1.0 / (np.pi * h * h * h)
+        if q < 1.0:
+            return s * (1.0 - 1.5 * q * q + 0.75 * q * q * q)
+        if q < 2.0:
+            t = 2.0 - q
+            return s * 0.25 * t * t * t
+        return 0.0
+    # Wendland C2 (1D: the C2 polynomial of Wendland's psi_{1,1}; 2D/3D: psi_{3,1})
+    if q >= 2.0:
+        return 0.0
+    t = 1.0 - 0.5 * q
+    if dim == 1:
+        return 5.0 / (8.0 * h) * t * t * t * (1.5 * q + 1.0)
+    if dim == 2:
+        return 7.0 / (4.0 * np.pi * h * h) * t * t * t * t * (2.0 * q + 1.0)
+    return 21.0 / (16.0 * np.pi * h * h * h) * t * t * t * t * (2.0 * q + 1.0)
+
+
+@njit(cache=True, inline="always")
+def kernel_dw(kind, dim, r, h):
+    """Radial derivative ``dW/dr (r, h)``, 1/m^(dim+1)."""
+    q = r / h
+    if kind == CUBIC:
+        if dim == 1:
+            s = 2.0 / 3.0 / (h * h)
+        elif dim == 2:
+            s = 10.0 / (7.0 * np.pi * h * h * h)
+        else:
+            s = 1.0 / (np.pi * h * h * h * h)
+        if q < 1.0:
+            return s * (-3.0 * q + 2.25 * q * q)
+        if q < 2.0:
+            t = 2.0 - q
+            return -s * 0.75 * t * t
+        return 0.0
+    if q >= 2.0:
+        return 0.0
+    t = 1.0 - 0.5 * q
+    if dim == 1:
+        return -5.0 / (8.0 * h * h) * 3.0 * q * t * t
+    if dim == 2:
+        return -7.0 / (4.0 * np.pi * h * h * h) * 5.0 * q * t * t * t
+    return -21.0 / (16.0 * np.pi * h * h * h * h) * 5.0 * q * t * t * t
+
+
+@njit(cache=True, inline="always")
+def pair_h(hrule, hi, hj):
+    """The pair smoothing length: mean (``hrule = 0``) or max (``hrule = 1``)."""
+    if hrule == 0:
+        return 0.5 * (hi + hj)
+    return max(hi, hj)
+
+
+@njit(cache=True, parallel=True)
+def kernel_values(kind, dim, r, h, out):
+    """``W`` of every entry of the arrays ``r``, ``h`` (same shape, flattened) into ``out``."""
+    for i in prange(r.shape[0]):
+        out[i] = kernel_w(kind, dim, r[i], h[i])
+
+
+@njit(cache=True, parallel=True)
+def kernel_derivatives(kind, dim, r, h, out):
+    """``dW/dr`` of every entry into ``out``."""
+    for i in prange(r.shape[0]):
+        out[i] = kernel_dw(kind, dim, r[i], h[i])
+
+
+# ---------------------------------------------------------------------------------------
+# neighbour search: cell linked list
+# ---------------------------------------------------------------------------------------
+@njit(cache=True)
+def _cell_of(x, dim, lo, cell, ncell):
+    """The three integer cell coordinates of the point ``x`` (clamped to the grid)."""
+    c = np.zeros(3, dtype=np.int64)
+    for d in range(dim):
+        k = int(np.floor((x[d] - lo[d]) / cell))
+        if k < 0:
+            k = 0
+        if k > ncell[d] - 1:
+            k = ncell[d] - 1
+        c[d] = k
+    return c
+
+
+@njit(cache=True)
+def bin_sources(xs, dim, lo, cell, ncell):
+    """Counting sort of the source points into cells.
+
+    Returns ``order`` (source indices sorted by cell) and ``start`` (``ncells + 1``), so
+    the sources of cell ``k`` are ``order[start[k]:start[k + 1]]``.
+    """
+    n = xs.shape[0]
+    nc = ncell[0] * ncell[1] * ncell[2]
+    cid = np.empty(n, dtype=np.int64)
+    count = np.zeros(nc + 1, dtype=np.int64)
+    for i in range(n):
+        c = _cell_of(xs[i], dim, lo, cell, ncell)
+        k = (c[2] * ncell[1] + c[1]) * ncell[0] + c[0]
+        cid[i] = k
+        count[k + 1] += 1
+    for k in range(nc):
+        count[k + 1] += count[k]
+    start = count.copy()
+    fill = count[:nc].copy()
+    order = np.empty(n, dtype=np.int64)
+    for i in range(n):
+        k = cid[i]
+        order[fill[k]] = i
+        fill[k] += 1
+    return order, start
+
+
+@njit(cache=True, parallel=True)
+def _search_pass(xq, hq, xs, hs, dim, hrule, radius, lo, cell, ncell, order, start,
+                 offsets, idx, fill):
+    """Count (``fill = False``) or write (``fill = True``) the neighbours of every query."""
+    nq = xq.shape[0]
+    for i in prange(nq):
+        c = _cell_of(xq[i], dim, lo, cell, ncell)
+        lo0 = max(c[0] - 1, 0)
+        hi0 = min(c[0] + 1, ncell[0] - 1)
+        lo1 = max(c[1] - 1, 0)
+        hi1 = min(c[1] + 1, ncell[1] - 1)
+        lo2 = max(c[2] - 1, 0)
+        hi2 = min(c[2] + 1, ncell[2] - 1)
+        cnt = 0
+        pos = offsets[i] if fill else 0
+        for c2 in range(lo2, hi2 + 1):
+            for c1 in range(lo1, hi1 + 1):
+                for c0 in range(lo0, hi0 + 1):
+                    k = (c2 * ncell[1] + c1) * ncell[0] + c0
+                    for s in range(start[k], start[k + 1]):
+                        j = order[s]
+                        r2 = 0.0
+                        for d in range(dim):
+                            dx = xq[i, d] - xs[j, d]
+                            r2 += dx * dx
+                        rad = radius * pair_h(hrule, hq[i], hs[j])
+                        if r2 < rad * rad:
+                            if fill:
+                                idx[pos] = j
+                                pos += 1
+                            else:
+                                cnt += 1
+        if not fill:
+            offsets[i + 1] = cnt
+
+
+@njit(cache=True)
+def _sort_rows(offsets, idx):
+    """Sort every row of a CSR list (deterministic order, independent of the cell layout)."""
+    for i in range(offsets.shape[0] - 1):
+        row = idx[offsets[i]:offsets[i + 1]]
+        row.sort()
+
+
+@njit(cache=True)
+def neighbour_search(xq, hq, xs, hs, dim, hrule, radius, max_cells_factor):
+    """All source points ``j`` with ``|xq_i - xs_j| < radius * h_ij``, for every query ``i``.
+
+    Cell linked list with cubic cells of side ``radius * max(h)`` (enlarged if the grid would
+    have more than ``max_cells_factor * n_sources + 64`` cells). O(N) work; the two
+    per-query passes run in parallel.
+
+    Returns:
+        offsets (nq + 1,) int64 and idx (nnz,) int64: the CSR neighbour list, each row sorted.
+    """
+    nq = xq.shape[0]
+    ns = xs.shape[0]
+    offsets = np.zeros(nq + 1, dtype=np.int64)
+    if nq == 0 or ns == 0:
+        return offsets, np.zeros(0, dtype=np.int64)
+    hmax = 0.0
+    for i in range(nq):
+        hmax = max(hmax, hq[i])
+    for j in range(ns):
+        hmax = max(hmax, hs[j])
+    lo = np.zeros(3)
+    hi = np.zeros(3)
+    for d in range(dim):
+        lo[d] = xs[0, d]
+        hi[d] = xs[0, d]
+    for j in range(ns):
+        for d in range(dim):
+            lo[d] = min(lo[d], xs[j, d])
+            hi[d] = max(hi[d], xs[j, d])
+    cell = radius * hmax
+    ncell = np.ones(3, dtype=np.int64)
+    limit = max_cells_factor * ns + 64
+    while True:
+        total = 1.0
+        for d in range(dim):
+            total *= np.floor((hi[d] - lo[d]) / cell) + 1.0
+        if total <= limit:
+            break
+        cell *= 1.5
+    for d in range(dim):
+        ncell[d] = int(np.floor((hi[d] - lo[d]) / cell)) + 1
+    order, start = bin_sources(xs, dim, lo, cell, ncell)
+    dummy = np.zeros(0, dtype=np.int64)
+    _search_pass(xq, hq, xs, hs, dim, hrule, radius, lo, cell, ncell, order, start,
+                 offsets, dummy, False)
+    for i in range(nq):
+        offsets[i + 1] += offsets[i]
+    idx = np.empty(offsets[nq], dtype=np.int64)
+    _search_pass(xq, hq, xs, hs, dim, hrule, radius, lo, cell, ncell, order, start,
+                 offsets, idx, True)
+    _sort_rows(offsets, idx)
+    return offsets, idx
+
+
+# ---------------------------------------------------------------------------------------
+# physics: one kernel per equation
+# ---------------------------------------------------------------------------------------
+@njit(cache=True, parallel=True)
+def summation_density(x, m, rho, h, offsets, idx, n_owned, dim, kind, hrule, shepard, out):
+    r"""Summation density :math:`\rho_i = \sum_j m_j W_{ij}` (thesis Eq. 2.113).
+
+    With ``shepard`` the sum is divided by the Shepard sum :math:`\sum_j V_j W_{ij}`,
+    :math:`V_j = m_j/\rho_j` with the old densities (Eq. 2.103).
+    """
+    for i in prange(n_owned):
+        s = 0.0
+        sh = 0.0
+        for p in range(offsets[i], offsets[i + 1]):
+            j = idx[p]
+            r2 = 0.0
+            for d in range(dim):
+                dx = x[i, d] - x[j, d]
+                r2 += dx * dx
+            w = kernel_w(kind, dim, np.sqrt(r2), pair_h(hrule, h[i], h[j]))
+            s += m[j] * w
+            sh += m[j] / rho[j] * w
+        if shepard and sh > 0.0:
+            s /= sh
+        out[i] = s
+
+
+@njit(cache=True, parallel=True)
+def shepard_sum(x, m, rho, h, offsets, idx, n_owned, dim, kind, hrule, out):
+    r"""Zeroth moment :math:`\sum_j V_j W_{ij}` of every owned particle (1 inside a body)."""
+    for i in prange(n_owned):
+        s = 0.0
+        for p in range(offsets[i], offsets[i + 1]):
+            j = idx[p]
+            r2 = 0.0
+            for d in range(dim):
+                dx = x[i, d] - x[j, d]
+                r2 += dx * dx
+            s += m[j] / rho[j] * kernel_w(kind, dim, np.sqrt(r2), pair_h(hrule, h[i], h[j]))
+        out[i] = s
+
+
+@njit(cache=True, parallel=True)
+def correction_matrices(x, m, rho, h, offsets, idx, n_owned, dim, kind, hrule, out):
+    r"""Gradient correction :math:`C_i = M_i^{-1}` (thesis ch. 2.5, Eq. 2.105-2.108).
+
+    .. math:: M_i^{ab} = \sum_j V_j\, \partial_a W_{ij}\, (x_j - x_i)_b
+
+    so that :math:`\sum_j V_j (f_j - f_i)\, C_i \nabla_i W_{ij}` is exact for linear ``f``.
+    ``out`` is ``(n, 3, 3)``; unused dimensions hold the identity. Where ``M`` is singular
+    (an isolated particle) the identity is used.
+    """
+    for i in prange(n_owned):
+        M = np.zeros((3, 3))
+        for d in range(3):
+            M[d, d] = 1.0 if d >= dim else 0.0
+        for p in range(offsets[i], offsets[i + 1]):
+            j = idx[p]
+            if j == i:
+                continue
+            r2 = 0.0
+            for d in range(dim):
+                dx = x[i, d] - x[j, d]
+                r2 += dx * dx
+            r = np.sqrt(r2)
+            if r == 0.0:
+                continue
+            f = kernel_dw(kind, dim, r, pair_h(hrule, h[i], h[j])) / r * m[j] / rho[j]
+            for a in range(dim):
+                ga = f * (x[i, a] - x[j, a])
+                for b in range(dim):
+                    M[a, b] += ga * (x[j, b] - x[i, b])
+        det = np.linalg.det(M)
+        if abs(det) > 1e-8:
+            out[i] = np.linalg.inv(M)
+        else:
+            out[i] = np.eye(3)
+
+
+@njit(cache=True, parallel=True)
+def strain_rate(x, v, m, rho, h, offsets, idx, n_owned, dim, kind, hrule, corrected, C,
+                L, drho):
+    r"""Velocity gradient (thesis Eq. 2.152) and the continuity rate (Eq. 2.114).
+
+    .. math:: L_i^{ab} = \sum_j V_j (v_j^a - v_i^a)\, \partial W_{ij}/\partial x_i^b,
+              \qquad \dot\rho_i = \sum_j m_j (v_i - v_j)\cdot\nabla_i W_{ij}
+
+    with :math:`V_j = m_j/\rho_j`. With ``corrected`` the gradient in ``L`` is the
+    corrected :math:`C_i \nabla_i W_{ij}` (the continuity sum stays plain).
+
+    Args:
+        L: (n, 3, 3) output, 1/s (rows < n_owned written; zero-padded beyond ``dim``).
+        drho: (n,) output, kg/m^3/s.
+    """
+    for i in prange(n_owned):
+        Li = np.zeros((3, 3))
+        dr = 0.0
+        g = np.zeros(3)
+        for p in range(offsets[i], offsets[i + 1]):
+            j = idx[p]
+            if j == i:
+                continue
+            r2 = 0.0
+            for d in range(dim):
+                dx = x[i, d] - x[j, d]
+                r2 += dx * dx
+            r = np.sqrt(r2)
+            if r == 0.0:
+                continue
+            f = kernel_dw(kind, dim, r, pair_h(hrule, h[i], h[j])) / r
+            vg = 0.0
+            for d in range(dim):
+                g[d] = f * (x[i, d] - x[j, d])
+                vg += (v[i, d] - v[j, d]) * g[d]
+            dr += m[j] * vg
+            if corrected:
+                gc = np.zeros(3)
+                for a in range(dim):
+                    acc = 0.0
+                    for b in range(dim):
+                        acc += C[i, a, b] * g[b]
+                    gc[a] = acc
+                for d in range(dim):
+                    g[d] = gc[d]
+            Vj = m[j] / rho[j]
+            for a in range(dim):
+                dva = v[j, a] - v[i, a]
+                for b in range(dim):
+                    Li[a, b] += Vj * dva * g[b]
+        for a in range(3):
+            for b in range(3):
+                L[i, a, b] = Li[a, b]
+        drho[i] = dr
+
+
+@njit(cache=True, parallel=True)
+def split_velocity_gradient(L, n_owned, D, W):
+    """``D = (L + L^T)/2`` and ``W = (L - L^T)/2`` for the owned rows (Eq. 2.152)."""
+    for i in prange(n_owned):
+        for a in range(3):
+            for b in range(3):
+                D[i, a, b] = 0.5 * (L[i, a, b] + L[i, b, a])
+                W[i, a, b] = 0.5 * (L[i, a, b] - L[i, b, a])
+
+
+@njit(cache=True, parallel=True)
+def momentum(x, v, m, rho, h, c, stress, offsets, idx, n_owned, dim, kind, hrule,
+             alpha, beta, corrected, C, force, dedt):
+    r"""SPH momentum equation with Monaghan's artificial viscosity (thesis Eq. 2.144, 4.10).
+
+    .. math:: f_i = \sum_j m_i m_j \left(\frac{\sigma_i}{\rho_i^2} \tilde\nabla_i W_{ij}
+              + \frac{\sigma_j}{\rho_j^2} \tilde\nabla_j W_{ij}
+              - \Pi_{ij} \nabla_i W_{ij}\right)
+
+    :math:`\Pi_{ij} = (-\alpha c_{ij}\mu_{ij} + \beta\mu_{ij}^2)/\rho_{ij}` when
+    :math:`v_{ij}\cdot x_{ij} < 0`, :math:`\mu_{ij} = h_{ij} v_{ij}\cdot x_{ij}/(r_{ij}^2 +
+    0.01 h_{ij}^2)`. Plain: :math:`\tilde\nabla = \nabla_i W_{ij}` for both terms; with
+    ``corrected`` :math:`C_i \nabla_i W_{ij}` and :math:`C_j \nabla_i W_{ij}` (Bonet-Lok form:
+    pair forces stay equal and opposite, so linear momentum is conserved). ``C`` must hold the
+    correction of every row, ghosts included.
+
+    Also returns the artificial-viscosity heating ``dedt`` (W/kg),
+    :math:`\tfrac12 \sum_j m_j \Pi_{ij} v_{ij}\cdot\nabla_i W_{ij}`.
+
+    Args:
+        force: (n_owned, dim) output, N (internal force; the caller adds gravity).
+        dedt: (n_owned,) output, W/kg.
+    """
+    for i in prange(n_owned):
+        fi = np.zeros(3)
+        de = 0.0
+        Ai = np.zeros((3, 3))
+        Aj = np.zeros((3, 3))
+        ri2 = 1.0 / (rho[i] * rho[i])
+        for a in range(dim):
+            for b in range(dim):
+                Ai[a, b] = stress[i, _VA[a, b]] * ri2
+        if corrected:
+            Ai = Ai @ C[i]
+        g = np.zeros(3)
+        for p in range(offsets[i], offsets[i + 1]):
+            j = idx[p]
+            if j == i:
+                continue
+            r2 = 0.0
+            vx = 0.0
+            for d in range(dim):
+                dx = x[i, d] - x[j, d]
+                r2 += dx * dx
+                vx += (v[i, d] - v[j, d]) * dx
+            r = np.sqrt(r2)
+            if r == 0.0:
+                continue
+            hij = pair_h(hrule, h[i], h[j])
+            f = kernel_dw(kind, dim, r, hij) / r
+            for d in range(dim):
+                g[d] = f * (x[i, d] - x[j, d])
+            rj2 = 1.0 / (rho[j] * rho[j])
+            for a in range(dim):
+                for b in range(dim):
+                    Aj[a, b] = stress[j, _VA[a, b]] * rj2
+            if corrected:
+                Aj = Aj @ C[j]
+            pi = 0.0
+            if vx < 0.0:
+                mu = hij * vx / (r2 + 0.01 * hij * hij)
+                pi = (-alpha * 0.5 * (c[i] + c[j]) * mu + beta * mu * mu) / (0.5 * (rho[i] + rho[j]))
+            mj = m[j]
+            vg = 0.0
+            for a in range(dim):
+                acc = -pi * g[a]
+                for b in range(dim):
+                    acc += (Ai[a, b] + Aj[a, b]) * g[b]
+                fi[a] += mj * acc
+                vg += (v[i, a] - v[j, a]) * g[a]
+            de += 0.5 * mj * pi * vg
+        for a in range(dim):
+            force[i, a] = m[i] * fi[a]
+        dedt[i] = de
+
+
+@njit(cache=True, parallel=True)
+def xsph(x, v, m, rho, h, offsets, idx, n_owned, dim, kind, hrule, eps, out):
+    r"""XSPH velocity correction (Monaghan 1989):
+    :math:`\Delta v_i = \epsilon \sum_j \frac{m_j}{\bar\rho_{ij}} (v_j - v_i) W_{ij}`."""
+    for i in prange(n_owned):
+        acc = np.zeros(3)
+        for p in range(offsets[i], offsets[i + 1]):
+            j = idx[p]
+            if j == i:
+                continue
+            r2 = 0.0
+            for d in range(dim):
+                dx = x[i, d] - x[j, d]
+                r2 += dx * dx
+            w = kernel_w(kind, dim, np.sqrt(r2), pair_h(hrule, h[i], h[j]))
+            f = m[j] / (0.5 * (rho[i] + rho[j])) * w
+            for d in range(dim):
+                acc[d] += f * (v[j, d] - v[i, d])
+        for d in range(dim):
+            out[i, d] = eps * acc[d]
+
+
+@njit(cache=True, parallel=True)
+def gradient(x, f, V, h, offsets, idx, n_owned, dim, kind, hrule, corrected, C, out):
+    r"""Difference-form SPH gradient of the fields ``f`` (n, k):
+    :math:`\langle\nabla f\rangle_i = \sum_j V_j (f_j - f_i) \otimes \tilde\nabla_i W_{ij}`.
+
+    ``out`` is (n_owned, k, dim); with ``corrected`` the gradient is :math:`C_i \nabla_i W`
+    and linear fields are reproduced exactly (thesis ch. 2.5).
+    """
+    k = f.shape[1]
+    for i in prange(n_owned):
+        acc = np.zeros((k, 3))
+        g = np.zeros(3)
+        gc = np.zeros(3)
+        for p in range(offsets[i], offsets[i + 1]):
+            j = idx[p]
+            if j == i:
+                continue
+            r2 = 0.0
+            for d in range(dim):
+                dx = x[i, d] - x[j, d]
+                r2 += dx * dx
+            r = np.sqrt(r2)
+            if r == 0.0:
+                continue
+            w = kernel_dw(kind, dim, r, pair_h(hrule, h[i], h[j])) / r
+            for d in range(dim):
+                g[d] = w * (x[i, d] - x[j, d])
+            if corrected:
+                for a in range(dim):
+                    s = 0.0
+                    for b in range(dim):
+                        s += C[i, a, b] * g[b]
+                    gc[a] = s
+            else:
+                for a in range(dim):
+                    gc[a] = g[a]
+            for q in range(k):
+                df = V[j] * (f[j, q] - f[i, q])
+                for d in range(dim):
+                    acc[q, d] += df * gc[d]
+        for q in range(k):
+            for d in range(dim):
+                out[i, q, d] = acc[q, d]
+
+
+# ---------------------------------------------------------------------------------------
+# total-Lagrangian SPH (thesis ch. 8)
+# ---------------------------------------------------------------------------------------
+@njit(cache=True, parallel=True)
+def tl_gradient_tensor(X, y, V0, h0, offsets, idx, n_owned, dim, kind, hrule, corrected, C0,
+                       out, identity_pad):
+    r"""Reference gradient of the field ``y``:
+    :math:`G_i = \sum_j V^0_j (y_j - y_i) \otimes \tilde\nabla_X W(X_i - X_j)` (Eq. 8.9).
+
+    With ``y = x`` this is the deformation gradient ``F`` (then ``identity_pad`` puts 1 on
+    the unused diagonal); with ``y = v`` it is ``dF/dt`` (``identity_pad`` False).
+    ``out`` is (n, 3, 3).
+    """
+    for i in prange(n_owned):
+        G = np.zeros((3, 3))
+        g = np.zeros(3)
+        gc = np.zeros(3)
+        for p in range(offsets[i], offsets[i + 1]):
+            j = idx[p]
+            if j == i:
+                continue
+            r2 = 0.0
+            for d in range(dim):
+                dx = X[i, d] - X[j, d]
+                r2 += dx * dx
+            r = np.sqrt(r2)
+            if r == 0.0:
+                continue
+            w = kernel_dw(kind, dim, r, pair_h(hrule, h0[i], h0[j])) / r
+            for d in range(dim):
+                g[d] = w * (X[i, d] - X[j, d])
+            if corrected:
+                for a in range(dim):
+                    s = 0.0
+                    for b in range(dim):
+                        s += C0[i, a, b] * g[b]
+                    gc[a] = s
+            else:
+                for a in range(dim):
+                    gc[a] = g[a]
+            for a in range(dim):
+                dy = V0[j] * (y[j, a] - y[i, a])
+                for b in range(dim):
+                    G[a, b] += dy * gc[b]
+        if identity_pad:
+            for d in range(dim, 3):
+                G[d, d] = 1.0
+        for a in range(3):
+            for b in range(3):
+                out[i, a, b] = G[a, b]
+
+
+@njit(cache=True, parallel=True)
+def tl_velocity_gradient(F, Fdot, n_owned, L):
+    """``L = dF/dt F^-1`` for the owned rows (thesis ch. 8, Eq. 8.11)."""
+    for i in prange(n_owned):
+        L[i] = Fdot[i] @ np.linalg.inv(F[i])
+
+
+@njit(cache=True, parallel=True)
+def tl_nominal_stress(F, stress, n_owned, P, J):
+    r"""Nominal stress :math:`P = J F^{-1}\sigma` (Eq. 8.14) and :math:`J = \det F`."""
+    for i in prange(n_owned):
+        s = np.empty((3, 3))
+        for a in range(3):
+            for b in range(3):
+                s[a, b] = stress[i, _VA[a, b]]
+        Ji = np.linalg.det(F[i])
+        J[i] = Ji
+        P[i] = Ji * (np.linalg.inv(F[i]) @ s)
+
+
+@njit(cache=True, parallel=True)
+def tl_momentum(X, x, v, m, rho0, h0, rho, c, P, offsets, idx, n_owned, dim, kind, hrule,
+                alpha, beta, corrected, C0, force, dedt):
+    r"""Total-Lagrangian momentum equation (thesis Eq. 8.18):
+
+    .. math:: f_i^a = \sum_j m_i m_j \left(\frac{P_i^{ba}}{\rho_{0i}^2}\tilde\nabla^b_{X,i}
+              + \frac{P_j^{ba}}{\rho_{0j}^2}\tilde\nabla^b_{X,j} - \Pi_{ij}\nabla^a_X\right)
+              W(X_i - X_j)
+
+    with the reference kernel gradient (built once on the reference positions ``X``) and
+    Monaghan's viscosity :math:`\Pi_{ij}` evaluated with the current relative position and
+    velocity and the current densities ``rho``. Outputs as :func:`momentum`.
+    """
+    for i in prange(n_owned):
+        fi = np.zeros(3)
+        de = 0.0
+        g = np.zeros(3)
+        gi = np.zeros(3)
+        gj = np.zeros(3)
+        ri2 = 1.0 / (rho0[i] * rho0[i])
+        for p in range(offsets[i], offsets[i + 1]):
+            j = idx[p]
+            if j == i:
+                continue
+            r2 = 0.0
+            for d in range(dim):
+                dX = X[i, d] - X[j, d]
+                r2 += dX * dX
+            r = np.sqrt(r2)
+            if r == 0.0:
+                continue
+            hij = pair_h(hrule, h0[i], h0[j])
+            w = kernel_dw(kind, dim, r, hij) / r
+            for d in range(dim):
+                g[d] = w * (X[i, d] - X[j, d])
+            if corrected:
+                for a in range(dim):
+                    si = 0.0
+                    sj = 0.0
+                    for b in range(dim):
+                        si += C0[i, a, b] * g[b]
+                        sj += C0[j, a, b] * g[b]
+                    gi[a] = si
+                    gj[a] = sj
+            else:
+                for a in range(dim):
+                    gi[a] = g[a]
+                    gj[a] = g[a]
+            # viscosity in the current configuration
+            cr2 = 0.0
+            vx = 0.0
+            for d in range(dim):
+                dx = x[i, d] - x[j, d]
+                cr2 += dx * dx
+                vx += (v[i, d] - v[j, d]) * dx
+            pi = 0.0
+            if vx < 0.0:
+                mu = hij * vx / (cr2 + 0.01 * hij * hij)
+                pi = (-alpha * 0.5 * (c[i] + c[j]) * mu + beta * mu * mu) / (0.5 * (rho[i] + rho[j]))
+            rj2 = 1.0 / (rho0[j] * rho0[j])
+            # the viscous term uses rho0^2/rho^2 scaling so that Pi acts like a pressure
+            sc = 0.5 * (rho[i] + rho[j]) / (0.5 * (rho0[i] + rho0[j]))
+            sc = sc * sc
+            mj = m[j]
+            vg = 0.0
+            for a in range(dim):
+                acc = -pi * sc * g[a]
+                for b in range(dim):
+                    acc += P[i, b, a] * ri2 * gi[b] + P[j, b, a] * rj2 * gj[b]
+                fi[a] += mj * acc
+                vg += (v[i, a] - v[j, a]) * g[a]
+            de += 0.5 * mj * pi * sc * vg
+        for a in range(dim):
+            force[i, a] = m[i] * fi[a]
+        dedt[i] = de
+
+
+@njit(cache=True, parallel=True)
+def critical_dt(h, c, v, a, n_owned, dim, courant):
+    r"""``min_i courant * h_i / (c_i + |v_i|)`` and ``0.25 sqrt(h_i/|a_i|)`` (s)."""
+    out = np.empty(n_owned)
+    for i in prange(n_owned):
+        vv = 0.0
+        aa = 0.0
+        for d in range(dim):
+            vv += v[i, d] * v[i, d]
+            aa += a[i, d] * a[i, d]
+        dt = courant * h[i] / (c[i] + np.sqrt(vv) + 1e-300)
+        if aa > 0.0:
+            dt = min(dt, 0.25 * np.sqrt(h[i] / np.sqrt(aa)))
+        out[i] = dt
+    return out.min()
