@@ -7,15 +7,47 @@ from fenics_sph.materials.base import Material, MaterialState
 from fenics_sph.materials.elastic import LinearElastic
 from fenics_sph.materials.eos import EOS, IdealGas, LinearPolynomial, MieGruneisen, Murnaghan
 from fenics_sph.materials.fluid import Fluid
+from fenics_sph.materials.driver import (DriverResult, cyclic_strain_history, driver,
+                                         hydrostatic_strain_history)
+from fenics_sph.materials.orthotropic import (axes_from_vectors, orthotropic_stiffness,
+                                              rotation_about)
+from fenics_sph.materials.plasticity import (ElasticPlastic, Hill48, OrthotropicElastic,
+                                             ReturnMapError, VonMises, hill_directional_yield,
+                                             hill_from_lankford, hill_matrix)
+from fenics_sph.materials.rate import CowperSymonds, JohnsonCook, RateLaw, TabulatedRate
+from fenics_sph.materials.spall import Grady, MaxPrincipalStress, PressureCutoff, SpallCriterion
 
 __all__ = [
+    "CowperSymonds",
+    "DriverResult",
     "EOS",
+    "ElasticPlastic",
     "Fluid",
+    "Grady",
+    "Hill48",
     "IdealGas",
+    "JohnsonCook",
     "LinearElastic",
     "LinearPolynomial",
     "Material",
     "MaterialState",
+    "MaxPrincipalStress",
     "MieGruneisen",
     "Murnaghan",
+    "OrthotropicElastic",
+    "PressureCutoff",
+    "RateLaw",
+    "ReturnMapError",
+    "SpallCriterion",
+    "TabulatedRate",
+    "VonMises",
+    "axes_from_vectors",
+    "cyclic_strain_history",
+    "driver",
+    "hill_directional_yield",
+    "hill_from_lankford",
+    "hill_matrix",
+    "hydrostatic_strain_history",
+    "orthotropic_stiffness",
+    "rotation_about",
 ]

@@ -1,0 +1,484 @@
+r"""Elastic-plastic materials: von Mises and Hill48 with mixed hardening, EOS, spall.
+
+The models of thesis ch. 5 (DYNA3D materials 52 and 53), integrated with a closest-point
+return map at every point instead of the thesis's tangent-stiffness update (which is kept as
+``method="tangent_stiffness"`` for comparison). Equations: theory.md section 6.
+
+Hill48 (``xi = sigma - alpha``, Voigt order xx, yy, zz, xy, yz, zx, tensor components):
+
+.. math:: \sigma_{eq} = \sqrt{\tfrac32 \xi^T A \xi},\qquad f = \sigma_{eq} - R,\qquad
+          R = k\,(\sigma_y + \beta H' k\lambda)\,\phi(\dot\varepsilon)
+
+with ``k = sqrt(3 (G + H) / (2 (F + G + H)))`` the theta = 0 factor of the directional
+closed form, so that ``sigma_y`` is the uniaxial yield stress along the material x axis and
+``H'`` the slope ``d sigma_x / d eps_p,xx`` of a uniaxial test along x (``k = 1`` for von
+Mises). ``lambda`` (stored in ``state.eps_p``) is the effective plastic strain work-conjugate
+to ``sigma_eq``. Prager backstress ``d alpha = (1 - beta) C_k d eps_p``,
+``C_k = 2/3 H'``. Associative flow ``d eps_p = d lambda df/dsigma``.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from fenics_sph.materials import _return_map as _rm
+from fenics_sph.materials.base import Material, MaterialState, check_positive
+from fenics_sph.materials.eos import EOS
+from fenics_sph.materials.orthotropic import (check_axes, isotropic_stiffness,
+                                              orthotropic_stiffness)
+from fenics_sph.materials.rate import JohnsonCook, RateLaw
+from fenics_sph.materials.spall import SpallCriterion
+
+__all__ = ["ElasticPlastic", "VonMises", "Hill48", "OrthotropicElastic",
+           "hill_from_lankford", "hill_matrix", "hill_directional_yield",
+           "ReturnMapError"]
+
+_ISO = dict(F=0.5, G=0.5, H=0.5, L=1.5, M=1.5, N=1.5)
+
+
+class ReturnMapError(RuntimeError):
+    """A return map that did not converge; ``index`` and ``state`` name the point."""
+
+    def __init__(self, message, index=None, state=None):
+        super().__init__(message)
+        self.index = index
+        self.state = state
+
+
+def hill_from_lankford(R: float, P: float, Q_xy: float = 1.0, Q_yz: float | None = None,
+                       Q_zx: float | None = None) -> dict:
+    r"""Hill48 coefficients from Lankford coefficients (theory.md section 6).
+
+    .. math:: F = \frac{R}{P(1+R)},\quad G = \frac{1}{1+R},\quad H = \frac{R}{1+R},\quad
+              2N = \frac{(2Q_{xy} + 1)(R + P)}{P(1 + R)}
+
+    ``R = r_0`` (along x), ``P = r_90``, ``Q_xy = r_45``; all 1 is isotropic. The OCR of the
+    thesis is unclear on the out-of-plane shears: by default they are held at the isotropic
+    value ``2L = 2M = 3`` (theory.md's choice); if ``Q_yz`` / ``Q_zx`` are given, the same
+    form as ``2N`` is used, ``2L = (2 Q_yz + 1)(R + P)/(P(1 + R))`` (our reading of the
+    thesis, not verified against it).
+
+    Returns:
+        dict with F, G, H, L, M, N.
+
+    Raises:
+        ValueError: a Lankford coefficient <= 0.
+    """
+    for name, v in (("R", R), ("P", P), ("Q_xy", Q_xy), ("Q_yz", Q_yz), ("Q_zx", Q_zx)):
+        if v is None:
+            continue
+        if not np.isfinite(v) or v <= 0:
+            raise ValueError(f"{name}={v!r}: Lankford coefficients must be > 0")
+    R, P = float(R), float(P)
+    F = R / (P * (1 + R))
+    G = 1 / (1 + R)
+    H = R / (1 + R)
+    N = 0.5 * (2 * Q_xy + 1) * (R + P) / (P * (1 + R))
+    L = 1.5 if Q_yz is None else 0.5 * (2 * Q_yz + 1) * (R + P) / (P * (1 + R))
+    M = 1.5 if Q_zx is None else 0.5 * (2 * Q_zx + 1) * (R + P) / (P * (1 + R))
+    return dict(F=F, G=G, H=H, L=L, M=M, N=N)
+
+
+def hill_matrix(F, G, H, L, M, N) -> np.ndarray:
+    """The 6x6 Hill48 matrix ``A`` of theory.md section 6 (normalised by F + G + H).
+
+    Raises:
+        ValueError: coefficients that do not give a positive-definite quadratic form on
+            deviatoric stresses (need F+G+H > 0, FG+GH+HF > 0, L, M, N > 0).
+    """
+    F, G, H, L, M, N = (float(v) for v in (F, G, H, L, M, N))
+    S = F + G + H
+    if not all(np.isfinite(v) for v in (F, G, H, L, M, N)) or S <= 0 \
+            or F * G + G * H + H * F <= 0 or min(L, M, N) <= 0:
+        raise ValueError(
+            f"Hill coefficients F={F!r}, G={G!r}, H={H!r}, L={L!r}, M={M!r}, N={N!r} do not "
+            "give a positive-definite quadratic form: need F+G+H > 0, FG+GH+HF > 0 and "
+            "L, M, N > 0")
+    A = np.zeros((6, 6))
+    A[:3, :3] = [[G + H, -H, -G], [-H, F + H, -F], [-G, -F, F + G]]
+    A[3, 3], A[4, 4], A[5, 5] = 2 * N, 2 * L, 2 * M
+    return A / S
+
+
+def hill_directional_yield(theta, F, G, H, N, R: float = 1.0):
+    r"""Uniaxial yield stress at angle ``theta`` (rad) from the material x axis in x-y.
+
+    .. math:: \sigma_\theta = R\Big/\sqrt{\tfrac{3}{2(F+G+H)}
+              [F s^4 + G c^4 + H (c^2 - s^2)^2 + 2N s^2 c^2]}
+
+    (theory.md section 6; ``R`` the surface radius.)
+    """
+    c = np.cos(theta)
+    s = np.sin(theta)
+    S = F + G + H
+    return R / np.sqrt(1.5 / S * (F * s ** 4 + G * c ** 4 + H * (c * c - s * s) ** 2
+                                  + 2 * N * s * s * c * c))
+
+
+def _real(name, v):
+    try:
+        return float(v)
+    except (TypeError, ValueError):
+        raise TypeError(f"{name} must be a real number, got {v!r}") from None
+
+
+class ElasticPlastic(Material):
+    r"""Orthotropic elasticity, Hill48 plasticity, mixed hardening, rate, EOS and spall.
+
+    The common engine of :class:`VonMises`, :class:`Hill48` and
+    :class:`OrthotropicElastic`; use those. ``state.eps_p`` is the effective plastic
+    strain ``lambda``; the history holds the backstress, the last strain rate and plastic
+    strain increment and (with ``use_axes``) the material axes (see ``_return_map``).
+
+    Args (keyword-only):
+        stiffness: (6, 6) engineering elastic stiffness in the material frame, Pa.
+        rho: reference density, kg/m^3 (> 0).
+        hill: dict F, G, H, L, M, N or None (purely elastic).
+        sigma_y: uniaxial yield stress along material x, Pa (> 0).
+        hardening_modulus: plastic modulus ``H' = d sigma / d eps_p``, Pa (>= 0).
+        beta: 1 isotropic, 0 kinematic hardening, in [0, 1].
+        rate: a :class:`~fenics_sph.materials.rate.RateLaw` or None.
+        eos: an :class:`~fenics_sph.materials.eos.EOS` or None; with an EOS only the
+            deviatoric stress goes through the return map (thesis ch. 5.4.8).
+        spall: a :class:`~fenics_sph.materials.spall.SpallCriterion` or None.
+        failure_strain: effective plastic strain at which the point erodes (``failed``).
+        axes: (3, 3) rotation whose columns are the material axes (default identity);
+            per-point axes with :meth:`set_axes`.
+        use_axes: keep per-point axes that rotate with the spin (anisotropic materials).
+        method: "return_map" (default) or "tangent_stiffness" (thesis ch. 5.4, drifts).
+        tol: relative tolerance of ``f <= tol R`` (default 1e-12).
+        max_iter: Newton iterations of the return map (default 60).
+    """
+
+    def __init__(self, *, stiffness, rho, hill=None, sigma_y=np.inf, hardening_modulus=0.0,
+                 beta=1.0, rate=None, eos=None, spall=None, failure_strain=None, axes=None,
+                 use_axes=True, method="return_map", tol=1e-12, max_iter=60, E0=None):
+        self.rho0 = check_positive("rho", rho)
+        C = np.asarray(stiffness, dtype=float)
+        if C.shape != (6, 6) or np.linalg.eigvalsh(0.5 * (C + C.T)).min() <= 0:
+            raise ValueError("stiffness: needs a symmetric positive-definite (6, 6) matrix")
+        self.stiffness = C
+        self._cn = np.ascontiguousarray(C[:3, :3]).ravel().copy()
+        self._cs = np.array([C[3, 3], C[4, 4], C[5, 5]])
+        self.plastic = hill is not None
+        if self.plastic:
+            self.hill = {k: float(hill[k]) for k in "FGHLMN"}
+            A = hill_matrix(**self.hill)
+            self.sigma_y = check_positive("sigma_y", sigma_y)
+            hp = _real("hardening_modulus", hardening_modulus)
+            if not np.isfinite(hp) or hp < 0:
+                raise ValueError(f"hardening_modulus={hardening_modulus!r}: must be >= 0 Pa")
+            self.hardening_modulus = hp
+            b = _real("beta", beta)
+            if not 0.0 <= b <= 1.0:
+                raise ValueError(f"beta={beta!r}: the hardening parameter must lie in [0, 1]")
+            self.beta = b
+            h = self.hill
+            self.k = float(np.sqrt(1.5 * (h["G"] + h["H"]) / (h["F"] + h["G"] + h["H"])))
+        else:
+            self.hill = None
+            A = np.zeros((6, 6))
+            self.sigma_y, self.hardening_modulus, self.beta, self.k = np.inf, 0.0, 1.0, 1.0
+        self._an = np.ascontiguousarray(A[:3, :3]).ravel().copy()
+        self._ash = np.array([A[3, 3], A[4, 4], A[5, 5]])
+        self.hill_A = A
+        if rate is not None and not isinstance(rate, RateLaw):
+            raise TypeError(f"rate must be a RateLaw (CowperSymonds, ...), got {rate!r}")
+        if isinstance(rate, JohnsonCook) and self.beta != 1.0:
+            raise ValueError(f"beta={beta!r}: Johnson-Cook hardening is isotropic, needs beta=1")
+        self.rate = rate if rate is not None else RateLaw()
+        if eos is not None:
+            if not isinstance(eos, EOS):
+                raise TypeError(f"eos must be an EOS (MieGruneisen, ...), got {eos!r}")
+            if not np.isclose(eos.rho0, self.rho0, rtol=1e-12):
+                raise ValueError(f"rho={rho!r} differs from the EOS's rho0={eos.rho0!r}")
+        self.eos = eos
+        if spall is not None and not isinstance(spall, SpallCriterion):
+            raise TypeError(f"spall must be a SpallCriterion, got {spall!r}")
+        self.spall = spall
+        if failure_strain is None:
+            self.failure_strain = np.inf
+        else:
+            self.failure_strain = check_positive("failure_strain", failure_strain)
+        if method not in ("return_map", "tangent_stiffness"):
+            raise ValueError(f"method={method!r}: must be 'return_map' or 'tangent_stiffness'")
+        self.method = method
+        self.tol = check_positive("tol", tol)
+        self.max_iter = int(max_iter)
+        self.axes = np.eye(3) if axes is None else check_axes(axes)
+        if self.axes.ndim != 2:
+            raise ValueError("axes: one (3, 3) rotation per body; per point use set_axes")
+        self.use_axes = bool(use_axes)
+        self.n_history = _rm.N_HISTORY_AXES if self.use_axes else _rm.N_HISTORY
+        # moduli for wave speed, failed points, tabulated E
+        Sn = np.linalg.inv(C[:3, :3])
+        self.E0 = float(E0) if E0 is not None else float(1.0 / Sn[0, 0])
+        self.bulk_modulus = float(1.0 / Sn.sum())
+        self._wave = np.array([C[[0, 1, 2], [0, 1, 2]].max(), self._cs.max(), self.bulk_modulus])
+        self._hard = np.array([self.sigma_y if self.plastic else 1.0, self.hardening_modulus,
+                               self.beta, self.k, self.E0, self.failure_strain,
+                               getattr(self.rate, "B", 0.0), getattr(self.rate, "n", 1.0)])
+        self._tab = np.ascontiguousarray(self.rate.table(
+            self.sigma_y if self.plastic else 1.0, self.hardening_modulus, self.E0,
+            self.failure_strain))
+        c0 = self.bulk_sound_speed
+        self._spall_kind = _rm.SPALL_NONE if spall is None else spall.kind
+        self._spall_params = np.zeros(4) if spall is None else spall.params(
+            self.rho0, c0, self.sigma_y if self.plastic else 1.0)
+        self._eos_kind = -1 if eos is None else int(eos.kind)
+        self._eos_params = np.zeros(1) if eos is None else np.asarray(eos.params, dtype=float)
+
+    # -- properties -----------------------------------------------------------------------
+    @property
+    def bulk_sound_speed(self) -> float:
+        """``sqrt(K/rho0)`` (or the EOS's sound speed at the reference state), m/s."""
+        if self.eos is not None:
+            return self.eos.c0
+        return float(np.sqrt(self.bulk_modulus / self.rho0))
+
+    @property
+    def c0(self) -> float:
+        """Reference longitudinal wave speed, m/s."""
+        return float(np.sqrt(self._wave[0] / self.rho0))
+
+    @property
+    def yield_radius(self) -> float:
+        """The Hill surface radius ``R = k sigma_y`` at zero plastic strain, Pa."""
+        return self.k * self.sigma_y
+
+    def elastic_stiffness(self) -> np.ndarray:
+        """(6, 6) map from tensor strain increments to stress (global = material frame).
+
+        The shear columns are doubled (engineering strains); used by the driver.
+        """
+        C = self.stiffness.copy()
+        C[:, 3:] *= 2.0
+        return C
+
+    # -- state ------------------------------------------------------------------------------
+    def create_state(self, n: int) -> MaterialState:
+        state = MaterialState(n, self.rho0, self.n_history)
+        if self.use_axes:
+            state.history[:, _rm.H_AXES:_rm.H_AXES + 9] = self.axes.ravel()
+        return state
+
+    def set_axes(self, state: MaterialState, axes) -> None:
+        """Set per-point material axes: (3, 3) or (n, 3, 3) rotations (columns a, b, c)."""
+        if not self.use_axes:
+            raise ValueError("this material has no material axes (use_axes=False)")
+        Q = check_axes(axes)
+        Q = np.broadcast_to(Q, (len(state), 3, 3))
+        state.history[:, _rm.H_AXES:_rm.H_AXES + 9] = Q.reshape(len(state), 9)
+
+    def axes_of(self, state: MaterialState) -> np.ndarray:
+        """The current material axes of every point, (n, 3, 3)."""
+        if not self.use_axes:
+            return np.broadcast_to(np.eye(3), (len(state), 3, 3)).copy()
+        return state.history[:, _rm.H_AXES:_rm.H_AXES + 9].reshape(-1, 3, 3).copy()
+
+    def backstress(self, state: MaterialState) -> np.ndarray:
+        """The backstress ``alpha`` (n, 6), Pa (a view into the history)."""
+        return state.history[:, _rm.H_ALPHA:_rm.H_ALPHA + 6]
+
+    def yield_function(self, state: MaterialState) -> np.ndarray:
+        """``f = sigma_eq(sigma - alpha) - R`` of every point, Pa (<= 0 inside)."""
+        out = np.empty(len(state))
+        if not self.plastic:
+            out[:] = -np.inf
+            return out
+        epsdot = np.ascontiguousarray(state.history[:, _rm.H_RATE])
+        _rm.hill_yield_function(state.stress, state.history, state.eps_p, epsdot, self._an,
+                                self._ash, self._hard, self.rate.kind, self.rate.params,
+                                self._tab, None, int(self.use_axes), out)
+        return out
+
+    def flow_stress(self, eps_p, strain_rate=0.0) -> np.ndarray:
+        """The surface radius ``R(eps_p, epsdot)``, Pa, for arrays of both."""
+        eps_p, strain_rate = np.broadcast_arrays(np.asarray(eps_p, float),
+                                                 np.asarray(strain_rate, float))
+        out = np.empty(eps_p.shape)
+        for idx in np.ndindex(eps_p.shape):   # a few values, for plots and tests
+            out[idx] = _rm.flow_stress(self._hard, self.rate.kind, self.rate.params,
+                                       self._tab, float(eps_p[idx]),
+                                       float(strain_rate[idx]))[0]
+        return out
+
+    # -- the update -------------------------------------------------------------------------
+    def update(self, state: MaterialState, D, W, dt, plastic_strain_increment=None):
+        """Advance ``state`` over ``dt`` (s); see :class:`~fenics_sph.materials.Material`.
+
+        Args:
+            plastic_strain_increment: optional (n, 6) output array, the plastic strain
+                increment of the step (global frame, tensor components).
+
+        Raises:
+            ReturnMapError: the return map did not converge at some point (index and state
+                in the message; that point's state is left as it was).
+        """
+        n = len(state)
+        c = np.empty(n)
+        dep = (np.zeros((0, 6)) if plastic_strain_increment is None
+               else plastic_strain_increment)
+        status = np.zeros(n, dtype=np.int8)
+        _rm.elastoplastic_update(
+            state.stress, state.rho, state.e, state.eps_p, state.history, state.failed,
+            D, W, float(dt), self._cn, self._cs, self._an, self._ash, self._hard,
+            1 if self.method == "tangent_stiffness" else 0, self.rate.kind,
+            self.rate.params, self._tab, self._eos_kind, self._eos_params, self.rho0,
+            self._spall_kind, self._spall_params, self._wave, int(self.use_axes),
+            int(self.plastic), self.tol, self.max_iter, c, dep, status)
+        if status.any():
+            bad = np.flatnonzero(status)
+            i = int(bad[0])
+            info = dict(stress=state.stress[i].tolist(), eps_p=float(state.eps_p[i]),
+                        D=np.asarray(D[i]).tolist(), dt=float(dt))
+            raise ReturnMapError(
+                f"return map did not converge at {bad.size} point(s); first at index {i}: "
+                f"{info}", index=i, state=info)
+        return c
+
+    def wave_speed(self, state: MaterialState):
+        if self.eos is not None:
+            from fenics_sph.materials import _eos
+            out = np.empty(len(state))
+            _eos.eos_sound_speeds(self.eos.kind, self.eos.params, self.rho0, state.rho,
+                                  state.e, out)
+            return np.sqrt(out ** 2 + 4.0 / 3.0 * self._wave[1] / state.rho)
+        return np.sqrt(self._wave[0] / state.rho)
+
+
+def _stiffness_from(E, nu, shear_moduli):
+    if np.ndim(E) == 0 and np.ndim(nu) == 0 and shear_moduli is None:
+        return isotropic_stiffness(E, nu), float(E)
+    if shear_moduli is None:
+        raise ValueError("shear_moduli=(G_ab, G_bc, G_ca) is needed with orthotropic E or nu")
+    return orthotropic_stiffness(E, nu, shear_moduli), float(np.atleast_1d(E)[0])
+
+
+class VonMises(ElasticPlastic):
+    r"""Isotropic elastic, von Mises plastic material with combined linear hardening.
+
+    DYNA3D material 3 (thesis ch. 5.4.3, Table 5.2):
+    ``R = sigma_y + beta H' eps_p``, Prager backstress ``d alpha = 2/3 (1-beta) H' d eps_p``.
+    Without rate, EOS, spall, failure strain and with the return map it uses the closed-form
+    radial return (:func:`fenics_sph.materials._return_map.von_mises_update`), an
+    implementation independent of the Hill48 kernel; otherwise the Hill48 kernel with
+    isotropic coefficients.
+
+    Args:
+        E: Young's modulus, Pa (> 0).
+        nu: Poisson ratio, in (-1, 0.5).
+        rho: reference density, kg/m^3 (> 0).
+        sigma_y: initial yield stress, Pa (> 0).
+        hardening_modulus: plastic modulus ``H'``, Pa (>= 0).
+        beta: 1 isotropic, 0 kinematic, in [0, 1].
+        **options: ``rate``, ``eos``, ``spall``, ``failure_strain``, ``method``, ``tol``
+            (see :class:`ElasticPlastic`).
+    """
+
+    def __init__(self, E, nu, rho, sigma_y, hardening_modulus, beta=1.0, **options):
+        C, E0 = _stiffness_from(E, nu, None)
+        super().__init__(stiffness=C, rho=rho, hill=_ISO, sigma_y=sigma_y,
+                         hardening_modulus=hardening_modulus, beta=beta, use_axes=False,
+                         E0=E0, **options)
+        self.E, self.nu = float(E), float(nu)
+        self.mu = self.E / (2 * (1 + self.nu))
+        self.lam = self.E * self.nu / ((1 + self.nu) * (1 - 2 * self.nu))
+        self._closed_form = (self.rate.kind == _rm.RATE_NONE and self.eos is None
+                             and self.spall is None and not np.isfinite(self.failure_strain)
+                             and self.method == "return_map")
+
+    def update(self, state, D, W, dt, plastic_strain_increment=None):
+        if not self._closed_form:
+            return super().update(state, D, W, dt, plastic_strain_increment)
+        c = np.empty(len(state))
+        dep = (np.zeros((0, 6)) if plastic_strain_increment is None
+               else plastic_strain_increment)
+        _rm.von_mises_update(state.stress, state.rho, state.e, state.eps_p, state.history, D,
+                             W, float(dt), self.lam, self.mu, self.sigma_y,
+                             self.hardening_modulus, self.beta, c, dep)
+        return c
+
+    def __repr__(self):
+        return (f"VonMises(E={self.E!r}, nu={self.nu!r}, rho={self.rho0!r}, "
+                f"sigma_y={self.sigma_y!r}, hardening_modulus={self.hardening_modulus!r}, "
+                f"beta={self.beta!r})")
+
+
+class Hill48(ElasticPlastic):
+    r"""Orthotropic elastic, Hill 1948 plastic material with mixed hardening.
+
+    DYNA3D material 52/53 of the thesis (ch. 5.2, 5.4), with a closest-point return map.
+    Give either the Hill coefficients ``F, G, H, L, M, N`` or the Lankford coefficients
+    ``R, P, Q_xy`` (optionally ``Q_yz, Q_zx``; see :func:`hill_from_lankford`). The
+    surface radius is set from ``sigma_y`` (the yield stress along the material x axis)
+    with the theta = 0 closed form, ``R = sigma_y sqrt(3 (G + H) / (2 (F + G + H)))``.
+
+    Args:
+        E: Young's modulus, Pa, or (E_a, E_b, E_c) for orthotropic elasticity.
+        nu: Poisson ratio, or (nu_ab, nu_bc, nu_ca).
+        rho: reference density, kg/m^3 (> 0).
+        sigma_y: yield stress along the material x axis, Pa (> 0).
+        hardening_modulus: ``H' = d sigma_x / d eps_p,xx``, Pa (>= 0).
+        beta: 1 isotropic, 0 kinematic hardening, in [0, 1].
+        F, G, H, L, M, N: Hill coefficients (all six), or
+        R, P, Q_xy, Q_yz, Q_zx: Lankford coefficients (> 0).
+        shear_moduli: (G_ab, G_bc, G_ca), Pa, needed with orthotropic E or nu.
+        axes: (3, 3) material axes of the body (columns a, b, c); default identity.
+        **options: ``rate``, ``eos``, ``spall``, ``failure_strain``, ``method``, ``tol``,
+            ``max_iter`` (see :class:`ElasticPlastic`).
+
+    References: thesis ch. 5.2.3-5.2.5, Eq. 5.9-5.10 (Lankford), Tables 5.7 and 7.6.
+    """
+
+    def __init__(self, E, nu, rho, sigma_y, hardening_modulus, beta=1.0, *, F=None, G=None,
+                 H=None, L=None, M=None, N=None, R=None, P=None, Q_xy=None, Q_yz=None,
+                 Q_zx=None, shear_moduli=None, axes=None, **options):
+        coeffs = dict(F=F, G=G, H=H, L=L, M=M, N=N)
+        given = {k: v for k, v in coeffs.items() if v is not None}
+        lank = dict(R=R, P=P, Q_xy=Q_xy, Q_yz=Q_yz, Q_zx=Q_zx)
+        if given and any(v is not None for v in lank.values()):
+            raise ValueError("give either F, G, H, L, M, N or the Lankford R, P, Q_xy, ...")
+        if given:
+            if len(given) != 6:
+                raise ValueError(f"F, G, H, L, M, N: all six are needed, got {sorted(given)}")
+            hill = given
+        elif R is not None or P is not None:
+            if R is None or P is None:
+                raise ValueError("R and P (Lankford r_0 and r_90) are both needed")
+            hill = hill_from_lankford(R, P, 1.0 if Q_xy is None else Q_xy, Q_yz, Q_zx)
+        else:
+            hill = dict(_ISO)
+        C, E0 = _stiffness_from(E, nu, shear_moduli)
+        super().__init__(stiffness=C, rho=rho, hill=hill, sigma_y=sigma_y,
+                         hardening_modulus=hardening_modulus, beta=beta, axes=axes,
+                         use_axes=True, E0=E0, **options)
+        self.lankford = None if given else lank
+
+    def directional_yield(self, theta):
+        """Uniaxial yield stress (Pa) at ``theta`` (rad) from material x in the x-y plane."""
+        h = self.hill
+        return hill_directional_yield(theta, h["F"], h["G"], h["H"], h["N"],
+                                      self.yield_radius)
+
+    def __repr__(self):
+        return (f"Hill48(sigma_y={self.sigma_y!r}, hardening_modulus="
+                f"{self.hardening_modulus!r}, beta={self.beta!r}, **{self.hill!r})")
+
+
+class OrthotropicElastic(ElasticPlastic):
+    """Orthotropic linear elasticity (DYNA3D material 2), axes rotating with the spin.
+
+    Args:
+        E: (E_a, E_b, E_c) Young's moduli, Pa, or one value.
+        nu: (nu_ab, nu_bc, nu_ca) Poisson ratios, or one value.
+        shear_moduli: (G_ab, G_bc, G_ca), Pa, or one value.
+        rho: reference density, kg/m^3.
+        axes: (3, 3) material axes of the body (default identity).
+        **options: ``eos``, ``spall`` (see :class:`ElasticPlastic`).
+    """
+
+    def __init__(self, E, nu, shear_moduli, rho, *, axes=None, **options):
+        C = orthotropic_stiffness(E, nu, shear_moduli)
+        super().__init__(stiffness=C, rho=rho, hill=None, axes=axes, use_axes=True,
+                         E0=float(np.atleast_1d(E)[0]), **options)
