@@ -14,6 +14,8 @@ from fenics_sph.materials.orthotropic import (axes_from_vectors, orthotropic_sti
 from fenics_sph.materials.plasticity import (ElasticPlastic, Hill48, OrthotropicElastic,
                                              ReturnMapError, VonMises, hill_directional_yield,
                                              hill_from_lankford, hill_matrix)
+from fenics_sph.materials import presets
+from fenics_sph.materials.presets import preset
 from fenics_sph.materials.rate import CowperSymonds, JohnsonCook, RateLaw, TabulatedRate
 from fenics_sph.materials.spall import Grady, MaxPrincipalStress, PressureCutoff, SpallCriterion
 
@@ -49,5 +51,7 @@ __all__ = [
     "hill_matrix",
     "hydrostatic_strain_history",
     "orthotropic_stiffness",
+    "preset",
+    "presets",
     "rotation_about",
 ]

@@ -164,7 +164,7 @@ def _stiff(cn, cs, sc, v, out):
 
 @njit(cache=True)
 def flow_stress(hard, rate_kind, rate_params, tab, lam, epsdot):
-    """Surface radius ``R(lam, epsdot)`` and ``dR/dlam``; also the kinematic modulus.
+    r"""Surface radius ``R(lam, epsdot)`` and ``dR/dlam``; also the kinematic modulus.
 
     The uniaxial flow stress along the material x axis is
 
