@@ -1,0 +1,164 @@
+"""Property-based tests of the return map (hypothesis) and the bad-input errors."""
+
+import numpy as np
+import pytest
+
+import fenics_sph.materials as fm
+
+hypothesis = pytest.importorskip("hypothesis")
+from hypothesis import given, settings  # noqa: E402
+from hypothesis import strategies as st  # noqa: E402
+
+E, NU, RHO, SY, EP = 210e9, 0.3, 7850.0, 600e6, 1e9
+
+
+def _ddot(a, b):
+    """Tensor double contraction of Voigt tensor-component arrays (..., 6)."""
+    return (a[..., :3] * b[..., :3]).sum(-1) + 2 * (a[..., 3:] * b[..., 3:]).sum(-1)
+
+
+materials = st.builds(
+    dict,
+    E=st.floats(1e9, 400e9), nu=st.floats(0.0, 0.45), sigma_y=st.floats(1e6, 2e9),
+    hp=st.floats(0.0, 20e9), beta=st.floats(0.0, 1.0), R=st.floats(0.2, 5.0),
+    P=st.floats(0.2, 5.0), Q=st.floats(0.2, 3.0),
+    method=st.sampled_from(["return_map", "return_map", "tangent_stiffness"]),
+    angle=st.floats(0.0, np.pi))
+
+
+@settings(max_examples=60, deadline=None)
+@given(mat=materials, seed=st.integers(0, 2 ** 32 - 1), scale=st.floats(1e-6, 3e-2),
+       nsteps=st.integers(1, 8))
+def test_return_map_properties(mat, seed, scale, nsteps):
+    """Random strain increments and constants: finite, on/inside the surface, dissipation
+    never negative (the plastic dissipation (sigma - alpha) : d eps_p = dlam R >= 0)."""
+    m = fm.Hill48(mat["E"], mat["nu"], RHO, mat["sigma_y"], mat["hp"], mat["beta"],
+                  R=mat["R"], P=mat["P"], Q_xy=mat["Q"], method=mat["method"],
+                  axes=fm.rotation_about("z", mat["angle"]))
+    n = 16
+    rng = np.random.default_rng(seed)
+    s = m.create_state(n)
+    dep = np.zeros((n, 6))
+    dt = 1e-6
+    for _ in range(nsteps):
+        de = rng.normal(size=(n, 3, 3)) * scale
+        D = 0.5 * (de + de.transpose(0, 2, 1)) / dt
+        W = 0.5 * (de - de.transpose(0, 2, 1)) / dt * 0.1
+        s.rho *= np.exp(-np.trace(D, axis1=1, axis2=2) * dt)
+        c = m.update(s, D, W, dt, plastic_strain_increment=dep)
+        assert np.all(np.isfinite(s.stress)) and np.all(np.isfinite(s.history))
+        assert np.all(np.isfinite(c)) and np.all(c > 0)
+        R = m.flow_stress(s.eps_p)
+        xi = s.stress - m.backstress(s)
+        diss = _ddot(xi, dep)
+        assert np.all(diss >= -1e-9 * R * np.abs(dep).sum(axis=1))
+        assert np.all(np.abs(dep[:, :3].sum(axis=1)) <= 1e-10 * np.abs(dep).max() + 1e-300)
+        if mat["method"] == "return_map":
+            assert np.all(m.yield_function(s) <= 1e-8 * R)
+
+
+@settings(max_examples=30, deadline=None)
+@given(E_=st.floats(10e9, 300e9), nu=st.floats(0.0, 0.45), beta=st.floats(0.0, 1.0),
+       amp=st.floats(0.005, 0.03), hp=st.floats(0.0, 5e9))
+def test_hill_isotropic_is_von_mises_random(E_, nu, beta, amp, hp):
+    eps = fm.cyclic_strain_history([0.0, amp, -amp], 30)
+    a = fm.driver(fm.VonMises(E_, nu, RHO, SY, hp, beta), eps, 1e-6)
+    b = fm.driver(fm.Hill48(E_, nu, RHO, SY, hp, beta), eps, 1e-6)
+    assert np.abs(a.stress - b.stress).max() <= 1e-10 * np.abs(a.stress).max()
+
+
+def test_return_map_failure_raises_with_index():
+    m = fm.Hill48(E, NU, RHO, SY, EP, 1.0, R=3.0, P=0.5, Q_xy=2.0, max_iter=1)
+    s = m.create_state(3)
+    D = np.zeros((3, 3, 3))
+    D[2, 0, 0] = 1e4          # point 2 goes far beyond the surface in one step
+    with pytest.raises(fm.ReturnMapError, match="index 2") as info:
+        m.update(s, D, np.zeros_like(D), 1e-6)
+    assert info.value.index == 2
+    assert np.all(s.stress[2] == 0.0)      # the failed point is left as it was
+
+
+# -- bad input ----------------------------------------------------------------------------
+
+@pytest.mark.parametrize("kwargs,match", [
+    (dict(F=0.5, G=0.5, H=0.5, L=1.5, M=1.5, N=-1.0), "positive-definite"),
+    (dict(F=-1.0, G=-1.0, H=0.5, L=1.5, M=1.5, N=1.5), "positive-definite"),
+    (dict(F=0.5, G=0.5, H=0.5), "all six"),
+    (dict(R=-1.0, P=1.0), "Lankford"),
+    (dict(R=1.0, P=0.0), "Lankford"),
+    (dict(R=1.0, P=1.0, Q_xy=0.0), "Q_xy"),
+    (dict(R=1.0), "R and P"),
+])
+def test_bad_hill_coefficients(kwargs, match):
+    with pytest.raises(ValueError, match=match):
+        fm.Hill48(E, NU, RHO, SY, EP, 1.0, **kwargs)
+
+
+@pytest.mark.parametrize("args,match", [
+    ((E, NU, RHO, 0.0, EP, 1.0), "sigma_y"),
+    ((E, NU, RHO, -1.0, EP, 1.0), "sigma_y"),
+    ((E, NU, RHO, SY, EP, 1.5), "beta"),
+    ((E, NU, RHO, SY, EP, -0.1), "beta"),
+    ((E, NU, RHO, SY, -1.0, 1.0), "hardening_modulus"),
+    ((E, 0.5, RHO, SY, EP, 1.0), "nu"),
+    ((-E, NU, RHO, SY, EP, 1.0), "E"),
+    ((E, NU, 0.0, SY, EP, 1.0), "rho"),
+])
+def test_bad_plasticity_constants(args, match):
+    for cls in (fm.VonMises, fm.Hill48):
+        with pytest.raises(ValueError, match=match):
+            cls(*args)
+
+
+def test_bad_rate_tables():
+    with pytest.raises(ValueError, match="at least 2"):
+        fm.TabulatedRate([1.0], yield_stress=[1e8])
+    with pytest.raises(ValueError, match="increasing"):
+        fm.TabulatedRate([1.0, 1.0, 2.0], yield_stress=[1e8, 2e8, 3e8])
+    with pytest.raises(ValueError, match="increasing"):
+        fm.TabulatedRate([2.0, 1.0], yield_stress=[1e8, 2e8])
+    with pytest.raises(ValueError, match="one value per strain rate"):
+        fm.TabulatedRate([1.0, 2.0], yield_stress=[1e8])
+    with pytest.raises(ValueError, match="yield_stress"):
+        fm.TabulatedRate([1.0, 2.0], yield_stress=[1e8, -1.0])
+    with pytest.raises(ValueError, match="C="):
+        fm.CowperSymonds(C=0.0, p=5.0)
+    with pytest.raises(ValueError, match="p="):
+        fm.CowperSymonds(C=40.0, p=-1.0)
+
+
+def test_bad_eos_and_spall():
+    with pytest.raises(ValueError, match="rho0"):
+        fm.MieGruneisen(rho0=0.0, C=5000.0, S1=1.3)
+    with pytest.raises(ValueError, match="C="):
+        fm.MieGruneisen(rho0=2700.0, C=-1.0, S1=1.3)
+    with pytest.raises(ValueError, match="p_cut"):
+        fm.PressureCutoff(1e9)
+    with pytest.raises(ValueError, match="sigma_cut"):
+        fm.MaxPrincipalStress(-1e9)
+    with pytest.raises(ValueError, match="failure_strain"):
+        fm.Grady(failure_strain=0.0, K_c=1e6)
+    with pytest.raises(ValueError, match="K_c"):
+        fm.Grady(failure_strain=0.1, K_c=-1.0)
+    eos = fm.MieGruneisen(rho0=2700.0, C=5000.0, S1=1.3)
+    with pytest.raises(ValueError, match="rho0"):
+        fm.VonMises(E, NU, 7850.0, SY, EP, eos=eos)
+
+
+def test_bad_orthotropic_and_axes():
+    with pytest.raises(ValueError, match="positive definite"):
+        fm.orthotropic_stiffness((70e9, 70e9, 70e9), (0.9, 0.9, 0.9), 26e9)
+    with pytest.raises(ValueError, match="shear_moduli"):
+        fm.Hill48((70e9, 71e9, 70e9), 0.3, RHO, SY, EP)
+    with pytest.raises(ValueError, match="rotation"):
+        fm.Hill48(E, NU, RHO, SY, EP, axes=2 * np.eye(3))
+    with pytest.raises(ValueError, match="stress_free"):
+        fm.driver(fm.VonMises(E, NU, RHO, SY, EP), np.zeros((3, 3, 3)), 1e-6,
+                  stress_free=[7])
+    with pytest.raises(ValueError, match="dt"):
+        fm.driver(fm.VonMises(E, NU, RHO, SY, EP), np.zeros((3, 3, 3)), 0.0)
+
+
+def test_public_api_names_exist():
+    for name in fm.__all__:
+        assert hasattr(fm, name), name
