@@ -111,18 +111,24 @@ def kernel_derivatives(kind, dim, r, h, out):
 # ---------------------------------------------------------------------------------------
 # neighbour search: cell linked list
 # ---------------------------------------------------------------------------------------
-@njit(cache=True)
+@njit(cache=True, inline="always")
+def _cell_coord(xd, lo, cell, nc):
+    """Integer cell coordinate of the coordinate ``xd`` (clamped to ``[0, nc)``)."""
+    k = int(np.floor((xd - lo) / cell))
+    if k < 0:
+        return 0
+    if k > nc - 1:
+        return nc - 1
+    return k
+
+
+@njit(cache=True, inline="always")
 def _cell_of(x, dim, lo, cell, ncell):
     """The three integer cell coordinates of the point ``x`` (clamped to the grid)."""
-    c = np.zeros(3, dtype=np.int64)
-    for d in range(dim):
-        k = int(np.floor((x[d] - lo[d]) / cell))
-        if k < 0:
-            k = 0
-        if k > ncell[d] - 1:
-            k = ncell[d] - 1
-        c[d] = k
-    return c
+    c0 = _cell_coord(x[0], lo[0], cell, ncell[0])
+    c1 = _cell_coord(x[1], lo[1], cell, ncell[1]) if dim > 1 else 0
+    c2 = _cell_coord(x[2], lo[2], cell, ncell[2]) if dim > 2 else 0
+    return c0, c1, c2
 
 
 @njit(cache=True)
@@ -137,8 +143,8 @@ def bin_sources(xs, dim, lo, cell, ncell):
     cid = np.empty(n, dtype=np.int64)
     count = np.zeros(nc + 1, dtype=np.int64)
     for i in range(n):
-        c = _cell_of(xs[i], dim, lo, cell, ncell)
-        k = (c[2] * ncell[1] + c[1]) * ncell[0] + c[0]
+        c0, c1, c2 = _cell_of(xs[i], dim, lo, cell, ncell)
+        k = (c2 * ncell[1] + c1) * ncell[0] + c0
         cid[i] = k
         count[k + 1] += 1
     for k in range(nc):
@@ -159,14 +165,15 @@ def _search_pass(xq, hq, xs, hs, dim, hrule, radius, lo, cell, ncell, order, sta
     """Count (``fill = False``) or write (``fill = True``) the neighbours of every query."""
     nq = xq.shape[0]
     for i in prange(nq):
-        c = _cell_of(xq[i], dim, lo, cell, ncell)
-        lo0 = max(c[0] - 1, 0)
-        hi0 = min(c[0] + 1, ncell[0] - 1)
-        lo1 = max(c[1] - 1, 0)
-        hi1 = min(c[1] + 1, ncell[1] - 1)
-        lo2 = max(c[2] - 1, 0)
-        hi2 = min(c[2] + 1, ncell[2] - 1)
+        q0, q1, q2 = _cell_of(xq[i], dim, lo, cell, ncell)
+        lo0 = max(q0 - 1, 0)
+        hi0 = min(q0 + 1, ncell[0] - 1)
+        lo1 = max(q1 - 1, 0)
+        hi1 = min(q1 + 1, ncell[1] - 1)
+        lo2 = max(q2 - 1, 0)
+        hi2 = min(q2 + 1, ncell[2] - 1)
         cnt = 0
+        hi = hq[i]
         pos = offsets[i] if fill else 0
         for c2 in range(lo2, hi2 + 1):
             for c1 in range(lo1, hi1 + 1):
@@ -174,11 +181,15 @@ def _search_pass(xq, hq, xs, hs, dim, hrule, radius, lo, cell, ncell, order, sta
                     k = (c2 * ncell[1] + c1) * ncell[0] + c0
                     for s in range(start[k], start[k + 1]):
                         j = order[s]
-                        r2 = 0.0
-                        for d in range(dim):
-                            dx = xq[i, d] - xs[j, d]
+                        dx = xq[i, 0] - xs[j, 0]
+                        r2 = dx * dx
+                        if dim > 1:
+                            dx = xq[i, 1] - xs[j, 1]
                             r2 += dx * dx
-                        rad = radius * pair_h(hrule, hq[i], hs[j])
+                        if dim > 2:
+                            dx = xq[i, 2] - xs[j, 2]
+                            r2 += dx * dx
+                        rad = radius * pair_h(hrule, hi, hs[j])
                         if r2 < rad * rad:
                             if fill:
                                 idx[pos] = j
@@ -198,7 +209,7 @@ def _sort_rows(offsets, idx):
 
 
 @njit(cache=True)
-def neighbour_search(xq, hq, xs, hs, dim, hrule, radius, max_cells_factor):
+def neighbour_search(xq, hq, xs, hs, dim, hrule, radius, max_cells_factor, sort_rows):
     """All source points ``j`` with ``|xq_i - xs_j| < radius * h_ij``, for every query ``i``.
 
     Cell linked list with cubic cells of side ``radius * max(h)`` (enlarged if the grid would
@@ -206,7 +217,8 @@ def neighbour_search(xq, hq, xs, hs, dim, hrule, radius, max_cells_factor):
     per-query passes run in parallel.
 
     Returns:
-        offsets (nq + 1,) int64 and idx (nnz,) int64: the CSR neighbour list, each row sorted.
+        offsets (nq + 1,) int64 and idx (nnz,) int64: the CSR neighbour list (each row
+        sorted when ``sort_rows``; otherwise in cell order, still deterministic).
     """
     nq = xq.shape[0]
     ns = xs.shape[0]
@@ -248,7 +260,8 @@ def neighbour_search(xq, hq, xs, hs, dim, hrule, radius, max_cells_factor):
     idx = np.empty(offsets[nq], dtype=np.int64)
     _search_pass(xq, hq, xs, hs, dim, hrule, radius, lo, cell, ncell, order, start,
                  offsets, idx, True)
-    _sort_rows(offsets, idx)
+    if sort_rows:
+        _sort_rows(offsets, idx)
     return offsets, idx
 
 
@@ -332,9 +345,9 @@ def correction_matrices(x, m, rho, h, offsets, idx, n_owned, dim, kind, hrule, o
 
 
 @njit(cache=True, parallel=True)
-def strain_rate(x, v, m, rho, h, offsets, idx, n_owned, dim, kind, hrule, corrected, C,
-                L, drho):
-    r"""Velocity gradient (thesis Eq. 2.152) and the continuity rate (Eq. 2.114).
+def strain_rate_general(x, v, m, rho, h, offsets, idx, n_owned, dim, kind, hrule, corrected,
+                        C, L, drho):
+    r"""The general (corrected-gradient) form of :func:`strain_rate`.
 
     .. math:: L_i^{ab} = \sum_j V_j (v_j^a - v_i^a)\, \partial W_{ij}/\partial x_i^b,
               \qquad \dot\rho_i = \sum_j m_j (v_i - v_j)\cdot\nabla_i W_{ij}
@@ -388,6 +401,76 @@ def strain_rate(x, v, m, rho, h, offsets, idx, n_owned, dim, kind, hrule, correc
 
 
 @njit(cache=True, parallel=True)
+def strain_rate(x, v, m, rho, h, offsets, idx, n_owned, dim, kind, hrule, corrected, C,
+                L, drho):
+    r"""Velocity gradient (thesis Eq. 2.152) and the continuity rate (Eq. 2.114).
+
+    .. math:: L_i^{ab} = \sum_j V_j (v_j^a - v_i^a)\, \partial W_{ij}/\partial x_i^b,
+              \qquad \dot\rho_i = \sum_j m_j (v_i - v_j)\cdot\nabla_i W_{ij}
+
+    with :math:`V_j = m_j/\rho_j`. With ``corrected`` the gradient in ``L`` is the
+    corrected :math:`C_i \nabla_i W_{ij}` (the continuity sum stays plain).
+
+    Args:
+        x, v, m, rho, h: as in :func:`momentum`.
+        L: (n, 3, 3) output, 1/s (rows < n_owned written; zero-padded beyond ``dim``).
+        drho: (n,) output, kg/m^3/s.
+    """
+    if corrected:
+        strain_rate_general(x, v, m, rho, h, offsets, idx, n_owned, dim, kind, hrule,
+                            corrected, C, L, drho)
+        return
+    for i in prange(n_owned):
+        xi0 = x[i, 0]
+        xi1 = _comp(x, i, 1, dim)
+        xi2 = _comp(x, i, 2, dim)
+        vi0 = v[i, 0]
+        vi1 = _comp(v, i, 1, dim)
+        vi2 = _comp(v, i, 2, dim)
+        hi = h[i]
+        l00 = l01 = l02 = l10 = l11 = l12 = l20 = l21 = l22 = 0.0
+        dr = 0.0
+        for p in range(offsets[i], offsets[i + 1]):
+            j = idx[p]
+            dx0 = xi0 - x[j, 0]
+            dx1 = xi1 - _comp(x, j, 1, dim)
+            dx2 = xi2 - _comp(x, j, 2, dim)
+            r2 = dx0 * dx0 + dx1 * dx1 + dx2 * dx2
+            hij = pair_h(hrule, hi, h[j])
+            if r2 == 0.0 or r2 >= 4.0 * hij * hij:
+                continue
+            r = np.sqrt(r2)
+            fw = kernel_dw(kind, dim, r, hij) / r
+            g0 = fw * dx0
+            g1 = fw * dx1
+            g2 = fw * dx2
+            dv0 = v[j, 0] - vi0
+            dv1 = _comp(v, j, 1, dim) - vi1
+            dv2 = _comp(v, j, 2, dim) - vi2
+            dr -= m[j] * (dv0 * g0 + dv1 * g1 + dv2 * g2)
+            Vj = m[j] / rho[j]
+            l00 += Vj * dv0 * g0
+            l01 += Vj * dv0 * g1
+            l02 += Vj * dv0 * g2
+            l10 += Vj * dv1 * g0
+            l11 += Vj * dv1 * g1
+            l12 += Vj * dv1 * g2
+            l20 += Vj * dv2 * g0
+            l21 += Vj * dv2 * g1
+            l22 += Vj * dv2 * g2
+        L[i, 0, 0] = l00
+        L[i, 0, 1] = l01
+        L[i, 0, 2] = l02
+        L[i, 1, 0] = l10
+        L[i, 1, 1] = l11
+        L[i, 1, 2] = l12
+        L[i, 2, 0] = l20
+        L[i, 2, 1] = l21
+        L[i, 2, 2] = l22
+        drho[i] = dr
+
+
+@njit(cache=True, parallel=True)
 def split_velocity_gradient(L, n_owned, D, W):
     """``D = (L + L^T)/2`` and ``W = (L - L^T)/2`` for the owned rows (Eq. 2.152)."""
     for i in prange(n_owned):
@@ -398,8 +481,8 @@ def split_velocity_gradient(L, n_owned, D, W):
 
 
 @njit(cache=True, parallel=True)
-def momentum(x, v, m, rho, h, c, stress, offsets, idx, n_owned, dim, kind, hrule,
-             alpha, beta, corrected, C, force, dedt):
+def momentum_general(x, v, m, rho, h, c, stress, offsets, idx, n_owned, dim, kind, hrule,
+                     alpha, beta, corrected, C, force, dedt):
     r"""SPH momentum equation with Monaghan's artificial viscosity (thesis Eq. 2.144, 4.10).
 
     .. math:: f_i = \sum_j m_i m_j \left(\frac{\sigma_i}{\rho_i^2} \tilde\nabla_i W_{ij}
@@ -470,6 +553,109 @@ def momentum(x, v, m, rho, h, c, stress, offsets, idx, n_owned, dim, kind, hrule
             de += 0.5 * mj * pi * vg
         for a in range(dim):
             force[i, a] = m[i] * fi[a]
+        dedt[i] = de
+
+
+@njit(cache=True, inline="always")
+def _comp(a, i, d, dim):
+    """Component ``d`` of row ``i`` of an (n, dim) array, 0 beyond ``dim``."""
+    if d < dim:
+        return a[i, d]
+    return 0.0
+
+
+@njit(cache=True, parallel=True)
+def momentum(x, v, m, rho, h, c, stress, offsets, idx, n_owned, dim, kind, hrule,
+             alpha, beta, corrected, C, force, dedt):
+    r"""SPH momentum equation with Monaghan's artificial viscosity (thesis Eq. 2.144, 4.10).
+
+    .. math:: f_i = \sum_j m_i m_j \left(\frac{\sigma_i}{\rho_i^2} \tilde\nabla_i W_{ij}
+              + \frac{\sigma_j}{\rho_j^2} \tilde\nabla_j W_{ij}
+              - \Pi_{ij} \nabla_i W_{ij}\right)
+
+    :math:`\Pi_{ij} = (-\alpha c_{ij}\mu_{ij} + \beta\mu_{ij}^2)/\rho_{ij}` when
+    :math:`v_{ij}\cdot x_{ij} < 0`, :math:`\mu_{ij} = h_{ij} v_{ij}\cdot x_{ij}/(r_{ij}^2 +
+    0.01 h_{ij}^2)`, :math:`c_{ij}, \rho_{ij}` pair means. Plain: :math:`\tilde\nabla =
+    \nabla_i W_{ij}` for both terms; with ``corrected`` :math:`C_i \nabla_i W_{ij}` and
+    :math:`C_j \nabla_i W_{ij}` (Bonet-Lok form: pair forces stay equal and opposite, so
+    linear momentum is conserved); ``C`` must then hold every row, ghosts included.
+
+    Also returns the artificial-viscosity heating ``dedt`` (W/kg),
+    :math:`\tfrac12 \sum_j m_j \Pi_{ij} v_{ij}\cdot\nabla_i W_{ij}`.
+
+    Args:
+        x, v: (n, dim) positions (m) and velocities (m/s), owned rows then ghosts.
+        m, rho, h, c: (n,) masses (kg), densities (kg/m^3), smoothing lengths (m) and
+            wave speeds (m/s).
+        stress: (n, 6) Voigt Cauchy stress, Pa.
+        force: (n_owned, dim) output, N (internal force; the caller adds gravity).
+        dedt: (n_owned,) output, W/kg.
+    """
+    if corrected:
+        momentum_general(x, v, m, rho, h, c, stress, offsets, idx, n_owned, dim, kind, hrule,
+                         alpha, beta, corrected, C, force, dedt)
+        return
+    for i in prange(n_owned):
+        xi0 = x[i, 0]
+        xi1 = _comp(x, i, 1, dim)
+        xi2 = _comp(x, i, 2, dim)
+        vi0 = v[i, 0]
+        vi1 = _comp(v, i, 1, dim)
+        vi2 = _comp(v, i, 2, dim)
+        ri2 = 1.0 / (rho[i] * rho[i])
+        sxx = stress[i, 0] * ri2
+        syy = stress[i, 1] * ri2
+        szz = stress[i, 2] * ri2
+        sxy = stress[i, 3] * ri2
+        syz = stress[i, 4] * ri2
+        szx = stress[i, 5] * ri2
+        hi = h[i]
+        ci = c[i]
+        rhoi = rho[i]
+        f0 = 0.0
+        f1 = 0.0
+        f2 = 0.0
+        de = 0.0
+        for p in range(offsets[i], offsets[i + 1]):
+            j = idx[p]
+            dx0 = xi0 - x[j, 0]
+            dx1 = xi1 - _comp(x, j, 1, dim)
+            dx2 = xi2 - _comp(x, j, 2, dim)
+            r2 = dx0 * dx0 + dx1 * dx1 + dx2 * dx2
+            hij = pair_h(hrule, hi, h[j])
+            if r2 == 0.0 or r2 >= 4.0 * hij * hij:
+                continue
+            r = np.sqrt(r2)
+            fw = kernel_dw(kind, dim, r, hij) / r
+            g0 = fw * dx0
+            g1 = fw * dx1
+            g2 = fw * dx2
+            dv0 = vi0 - v[j, 0]
+            dv1 = vi1 - _comp(v, j, 1, dim)
+            dv2 = vi2 - _comp(v, j, 2, dim)
+            vx = dv0 * dx0 + dv1 * dx1 + dv2 * dx2
+            pi = 0.0
+            if vx < 0.0:
+                mu = hij * vx / (r2 + 0.01 * hij * hij)
+                pi = (-alpha * 0.5 * (ci + c[j]) * mu + beta * mu * mu) / (0.5 * (rhoi + rho[j]))
+            rj2 = 1.0 / (rho[j] * rho[j])
+            axx = sxx + stress[j, 0] * rj2 - pi
+            ayy = syy + stress[j, 1] * rj2 - pi
+            azz = szz + stress[j, 2] * rj2 - pi
+            axy = sxy + stress[j, 3] * rj2
+            ayz = syz + stress[j, 4] * rj2
+            azx = szx + stress[j, 5] * rj2
+            mj = m[j]
+            f0 += mj * (axx * g0 + axy * g1 + azx * g2)
+            f1 += mj * (axy * g0 + ayy * g1 + ayz * g2)
+            f2 += mj * (azx * g0 + ayz * g1 + azz * g2)
+            de += 0.5 * mj * pi * (dv0 * g0 + dv1 * g1 + dv2 * g2)
+        mi = m[i]
+        force[i, 0] = mi * f0
+        if dim > 1:
+            force[i, 1] = mi * f1
+        if dim > 2:
+            force[i, 2] = mi * f2
         dedt[i] = de
 
 

@@ -502,22 +502,24 @@ class ParticleBody:
         if self.formulation == "total_lagrangian":
             return
         if self.nlist is not None:
-            disp = np.sqrt(((x - self._x_build) ** 2).sum(axis=1).max())
+            # valid while every particle moved less than skin/2 of its h at the build and
+            # no h grew by more than skin/2: then every pair within 2 h_ij now was within
+            # 2 h_ij (1 + skin) at the build
+            disp2 = ((x - self._x_build) ** 2).sum(axis=1) / self._h_build ** 2
             hgrow = float((self.h / self._h_build).max())
-            if 2.0 * disp <= self.skin * self._hmin_build and hgrow <= 1.0 + 0.5 * self.skin:
+            if disp2.max() <= (0.5 * self.skin) ** 2 and hgrow <= 1.0 + 0.5 * self.skin:
                 return
         self._check_state_finite(x.sum(axis=1), "position")
         t0 = time.perf_counter()
         self._x_build = x.copy()
         self._h_build = self.h.copy()
-        self._hmin_build = float(self.h.min())
         saved = self.x
         self.x = x
         self._build_ghosts()
         self.x = saved
         xa, _, _, _, ha, _ = self._all(x)
         nl = neighbours(xa[: self.n_owned], ha[: self.n_owned], xa, ha,
-                        support=2.0 * (1.0 + self.skin), h_rule=self.h_rule)
+                        support=2.0 * (1.0 + self.skin), h_rule=self.h_rule, sort=False)
         if not self.active.all():
             act = np.concatenate([self.active, self.active[self._g_src]])
             i, j = nl.pairs()

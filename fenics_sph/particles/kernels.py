@@ -102,7 +102,8 @@ class NeighbourList(NamedTuple):
 
 
 def neighbours(query_x, query_h, source_x=None, source_h=None, *, support: float = 2.0,
-               h_rule: str = "mean", max_cells_factor: float = 4.0) -> NeighbourList:
+               h_rule: str = "mean", max_cells_factor: float = 4.0,
+               sort: bool = True) -> NeighbourList:
     """All source points within ``support * h_ij`` of every query point.
 
     A source ``j`` is a neighbour of query ``i`` when ``|x_i - x_j| < support * h_ij``, with
@@ -119,6 +120,8 @@ def neighbours(query_x, query_h, source_x=None, source_h=None, *, support: float
         h_rule: ``"mean"`` or ``"max"``.
         max_cells_factor: at most this many cells per source point (memory bound for
             sparse sets; larger cells only cost time).
+        sort: sort every row by source index (the particle body skips it: its sums do
+            not depend on the order beyond round-off, and the order is deterministic).
 
     Returns:
         A :class:`NeighbourList`.
@@ -150,5 +153,6 @@ def neighbours(query_x, query_h, source_x=None, source_h=None, *, support: float
     if not support > 0.0:
         raise ValueError(f"support={support!r}: must be > 0")
     offsets, idx = _kernels.neighbour_search(xq, hq, xs, hs, dim, hrule_code(h_rule),
-                                             float(support), float(max_cells_factor))
+                                             float(support), float(max_cells_factor),
+                                             bool(sort))
     return NeighbourList(offsets, idx)
