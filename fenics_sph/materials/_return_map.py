@@ -21,7 +21,8 @@ Conventions:
 
 History columns of every point (``history`` of shape (n, k)):
 
-    0..5    backstress alpha (global frame, Voigt tensor components), Pa
+    0..5    backstress alpha (Voigt tensor components), Pa: in the material frame when
+            ``use_axes`` is 1, else in the global frame
     6       effective strain rate of the last step sqrt(2/3 D':D'), 1/s
     7       effective plastic strain increment of the last step
     8..16   material axes Q (row-major; the columns are the material a, b, c axes in
@@ -96,36 +97,45 @@ def _cayley(w, dt, r):
 
 
 @njit(cache=True, inline="always")
-def _rotate_voigt(s, r, transpose):
-    """In place ``s <- r s r^T`` (``transpose`` 0) or ``s <- r^T s r`` (1), Voigt ``s``."""
-    t = ((s[0], s[3], s[5]), (s[3], s[1], s[4]), (s[5], s[4], s[2]))
-    res0 = 0.0
-    res1 = 0.0
-    res2 = 0.0
-    res3 = 0.0
-    res4 = 0.0
-    res5 = 0.0
-    for k in range(3):
-        for l in range(3):
-            tkl = t[k][l]
-            if transpose == 0:
-                r0k, r1k, r2k = r[0, k], r[1, k], r[2, k]
-                r0l, r1l, r2l = r[0, l], r[1, l], r[2, l]
-            else:
-                r0k, r1k, r2k = r[k, 0], r[k, 1], r[k, 2]
-                r0l, r1l, r2l = r[l, 0], r[l, 1], r[l, 2]
-            res0 += r0k * tkl * r0l
-            res1 += r1k * tkl * r1l
-            res2 += r2k * tkl * r2l
-            res3 += r0k * tkl * r1l
-            res4 += r1k * tkl * r2l
-            res5 += r0k * tkl * r2l
-    s[0] = res0
-    s[1] = res1
-    s[2] = res2
-    s[3] = res3
-    s[4] = res4
-    s[5] = res5
+def _rot_out(s, q):
+    """In place ``s <- q s q^T`` of the Voigt tensor ``s`` (``q`` 3x3), unrolled."""
+    t00, t11, t22, t01, t12, t02 = s[0], s[1], s[2], s[3], s[4], s[5]
+    m00 = q[0, 0] * t00 + q[0, 1] * t01 + q[0, 2] * t02
+    m01 = q[0, 0] * t01 + q[0, 1] * t11 + q[0, 2] * t12
+    m02 = q[0, 0] * t02 + q[0, 1] * t12 + q[0, 2] * t22
+    m10 = q[1, 0] * t00 + q[1, 1] * t01 + q[1, 2] * t02
+    m11 = q[1, 0] * t01 + q[1, 1] * t11 + q[1, 2] * t12
+    m12 = q[1, 0] * t02 + q[1, 1] * t12 + q[1, 2] * t22
+    m20 = q[2, 0] * t00 + q[2, 1] * t01 + q[2, 2] * t02
+    m21 = q[2, 0] * t01 + q[2, 1] * t11 + q[2, 2] * t12
+    m22 = q[2, 0] * t02 + q[2, 1] * t12 + q[2, 2] * t22
+    s[0] = m00 * q[0, 0] + m01 * q[0, 1] + m02 * q[0, 2]
+    s[1] = m10 * q[1, 0] + m11 * q[1, 1] + m12 * q[1, 2]
+    s[2] = m20 * q[2, 0] + m21 * q[2, 1] + m22 * q[2, 2]
+    s[3] = m00 * q[1, 0] + m01 * q[1, 1] + m02 * q[1, 2]
+    s[4] = m10 * q[2, 0] + m11 * q[2, 1] + m12 * q[2, 2]
+    s[5] = m00 * q[2, 0] + m01 * q[2, 1] + m02 * q[2, 2]
+
+
+@njit(cache=True, inline="always")
+def _rot_in(s, q):
+    """In place ``s <- q^T s q`` of the Voigt tensor ``s`` (``q`` 3x3), unrolled."""
+    t00, t11, t22, t01, t12, t02 = s[0], s[1], s[2], s[3], s[4], s[5]
+    m00 = q[0, 0] * t00 + q[1, 0] * t01 + q[2, 0] * t02
+    m01 = q[0, 0] * t01 + q[1, 0] * t11 + q[2, 0] * t12
+    m02 = q[0, 0] * t02 + q[1, 0] * t12 + q[2, 0] * t22
+    m10 = q[0, 1] * t00 + q[1, 1] * t01 + q[2, 1] * t02
+    m11 = q[0, 1] * t01 + q[1, 1] * t11 + q[2, 1] * t12
+    m12 = q[0, 1] * t02 + q[1, 1] * t12 + q[2, 1] * t22
+    m20 = q[0, 2] * t00 + q[1, 2] * t01 + q[2, 2] * t02
+    m21 = q[0, 2] * t01 + q[1, 2] * t11 + q[2, 2] * t12
+    m22 = q[0, 2] * t02 + q[1, 2] * t12 + q[2, 2] * t22
+    s[0] = m00 * q[0, 0] + m01 * q[1, 0] + m02 * q[2, 0]
+    s[1] = m10 * q[0, 1] + m11 * q[1, 1] + m12 * q[2, 1]
+    s[2] = m20 * q[0, 2] + m21 * q[1, 2] + m22 * q[2, 2]
+    s[3] = m00 * q[0, 1] + m01 * q[1, 1] + m02 * q[2, 1]
+    s[4] = m10 * q[0, 2] + m11 * q[1, 2] + m12 * q[2, 2]
+    s[5] = m00 * q[0, 2] + m01 * q[1, 2] + m02 * q[2, 2]
 
 
 @njit(cache=True, inline="always")
@@ -327,12 +337,15 @@ def return_map_point(xi, an, ash, mn, ms, hard, rate_kind, rate_params, tab, lam
                         + ash[0] * y3 * dy3 + ash[1] * y4 * dy4 + ash[2] * y5 * dy5) / q
         else:
             dq = 0.0
-        dres = dq * dgam - Rp
-        if res > 0.0:
+        # Newton on F = R/q - 1, which is linear in dlam for von Mises with linear
+        # hardening (one step) and nearly linear for Hill48
+        F = R / q - 1.0 if q > 0.0 else np.inf
+        dF = (Rp * q - R * dq * dgam) / (q * q) if q > 0.0 else 0.0
+        if F < 0.0:
             lo = dlam
         else:
             hi = dlam
-        new = dlam - res / dres if dres < 0.0 else -1.0
+        new = dlam - F / dF if dF > 0.0 else -1.0
         if not (lo < new < hi):
             if hi < np.inf:
                 new = 0.5 * (lo + hi)
@@ -383,8 +396,9 @@ def elastoplastic_update(stress, rho, e, eps_p, history, failed, D, W, dt,
 
     1. objective rotation of stress and backstress with the Hughes-Winget rotation
        ``Rw = (I - W dt/2)^-1 (I + W dt/2)`` (an incrementally objective integration of the
-       Jaumann rate); the material axes rotate with the same ``Rw``;
-    2. stress, backstress and ``D dt`` into the material frame ``Q^T (.) Q``;
+       Jaumann rate); the material axes rotate with the same ``Rw``, ``Q <- Rw Q``;
+    2. stress and ``D dt`` into the material frame ``Q^T (.) Q`` (the backstress is stored
+       there);
     3. elastic predictor ``sigma_tr = sigma + C_eng . de`` (orthotropic ``C``);
     4. if ``f(sigma_tr - alpha) > tol R``: closest-point return
        (:func:`return_map_point`, ``method`` 0) or the thesis's tangent-stiffness update
@@ -431,6 +445,7 @@ def elastoplastic_update(stress, rho, e, eps_p, history, failed, D, W, dt,
         tmp = np.empty(6)
         rw = np.empty((3, 3))
         q = np.empty((3, 3))
+        qo = np.empty((3, 3))
         mn = np.empty(9)
         ms = np.empty(3)
         work = np.empty(12)
@@ -438,15 +453,12 @@ def elastoplastic_update(stress, rho, e, eps_p, history, failed, D, W, dt,
             status[i] = STATUS_OK
             d = D[i]
             w = W[i]
-            # 1. objective rotation
+            # 1. objective rotation (Hughes-Winget) and 2. the material frame
             _cayley(w, dt, rw)
             for k in range(6):
                 sig[k] = stress[i, k]
                 alp[k] = history[i, H_ALPHA + k]
             old0, old1, old2, old3, old4, old5 = sig[0], sig[1], sig[2], sig[3], sig[4], sig[5]
-            _rotate_voigt(sig, rw, 0)
-            if beta < 1.0:
-                _rotate_voigt(alp, rw, 0)
             de[0] = d[0, 0] * dt
             de[1] = d[1, 1] * dt
             de[2] = d[2, 2] * dt
@@ -460,17 +472,22 @@ def elastoplastic_update(stress, rho, e, eps_p, history, failed, D, W, dt,
             epsdot = np.sqrt(2.0 / 3.0 * (dm0 * dm0 + dm1 * dm1 + dm2 * dm2
                                           + 2.0 * (de[3] * de[3] + de[4] * de[4]
                                                    + de[5] * de[5]) / (dt * dt)))
-            # 2. into the material frame
             if use_axes == 1:
+                # Q_new = Rw Q_old, so the rotated stress seen in the new material frame,
+                # Q_new^T (Rw sigma Rw^T) Q_new, is the old stress in the old frame; the
+                # backstress is kept in the material frame and needs no rotation.
                 for a in range(3):
                     for b in range(3):
-                        acc = 0.0
-                        for k in range(3):
-                            acc += rw[a, k] * history[i, H_AXES + 3 * k + b]
-                        q[a, b] = acc
-                _rotate_voigt(sig, q, 1)
-                _rotate_voigt(alp, q, 1)
-                _rotate_voigt(de, q, 1)
+                        qo[a, b] = history[i, H_AXES + 3 * a + b]
+                for a in range(3):
+                    for b in range(3):
+                        q[a, b] = rw[a, 0] * qo[0, b] + rw[a, 1] * qo[1, b] + rw[a, 2] * qo[2, b]
+                _rot_in(sig, qo)
+                _rot_in(de, q)
+            else:
+                _rot_out(sig, rw)
+                if beta < 1.0:
+                    _rot_out(alp, rw)
             for k in range(3):
                 dee[k] = de[k]
                 dee[k + 3] = 2.0 * de[k + 3]
@@ -516,8 +533,7 @@ def elastoplastic_update(stress, rho, e, eps_p, history, failed, D, W, dt,
                         eps_p[i] = lam_n + dlam
             # back to the global frame
             if use_axes == 1:
-                _rotate_voigt(sig, q, 0)
-                _rotate_voigt(alp, q, 0)
+                _rot_out(sig, q)
             if want_dep:
                 if dlam > 0.0:
                     _hill_grad(xi, an, ash, np.sqrt(max(_hill_q2(xi, an, ash), 1e-300)), g)
@@ -525,7 +541,7 @@ def elastoplastic_update(stress, rho, e, eps_p, history, failed, D, W, dt,
                         tmp[k] = dlam * g[k]
                         tmp[k + 3] = 0.5 * dlam * g[k + 3]
                     if use_axes == 1:
-                        _rotate_voigt(tmp, q, 0)
+                        _rot_out(tmp, q)
                     for k in range(6):
                         dep_out[i, k] = tmp[k]
                 else:
@@ -678,11 +694,11 @@ def _tangent_stiffness(sig, alp, xi, tmp, dee, g, an, ash, cn, cs, sc, R, Rp, ck
 
 @njit(cache=True, parallel=True)
 def hill_yield_function(stress, alpha_hist, eps_p, epsdot, an, ash, hard, rate_kind,
-                        rate_params, tab, axes, use_axes, out):
+                        rate_params, tab, use_axes, out):
     """``f = sigma_eq(sigma - alpha) - R`` of every point into ``out`` (n,), Pa.
 
     ``alpha_hist`` is the history array (backstress in columns 0..5, axes in 8..16 when
-    ``use_axes``); ``axes`` is unused (kept for a uniform signature).
+    ``use_axes``, the backstress then in the material frame).
     """
     n = stress.shape[0]
     for i in prange(n):
@@ -694,7 +710,11 @@ def hill_yield_function(stress, alpha_hist, eps_p, epsdot, an, ash, hard, rate_k
             for a in range(3):
                 for b in range(3):
                     q[a, b] = alpha_hist[i, H_AXES + 3 * a + b]
-            _rotate_voigt(xi, q, 1)
+            for k in range(6):
+                xi[k] = stress[i, k]
+            _rot_in(xi, q)
+            for k in range(6):
+                xi[k] -= alpha_hist[i, k]
         R, _, _ = flow_stress(hard, rate_kind, rate_params, tab, eps_p[i], epsdot[i])
         out[i] = np.sqrt(max(_hill_q2(xi, an, ash), 0.0)) - R
 
@@ -727,8 +747,8 @@ def von_mises_update(stress, rho, e, eps_p, history, D, W, dt, lam, mu, sigma_y,
             sig[k] = stress[i, k]
             alp[k] = history[i, k]
         old = sig.copy()
-        _rotate_voigt(sig, rw, 0)
-        _rotate_voigt(alp, rw, 0)
+        _rot_out(sig, rw)
+        _rot_out(alp, rw)
         trd = d[0, 0] + d[1, 1] + d[2, 2]
         sig[0] += dt * (lam * trd + 2.0 * mu * d[0, 0])
         sig[1] += dt * (lam * trd + 2.0 * mu * d[1, 1])

@@ -277,8 +277,21 @@ class ElasticPlastic(Material):
         return state.history[:, _rm.H_AXES:_rm.H_AXES + 9].reshape(-1, 3, 3).copy()
 
     def backstress(self, state: MaterialState) -> np.ndarray:
-        """The backstress ``alpha`` (n, 6), Pa (a view into the history)."""
-        return state.history[:, _rm.H_ALPHA:_rm.H_ALPHA + 6]
+        """The backstress ``alpha`` (n, 6) in the global frame, Pa (a copy).
+
+        With material axes the history keeps it in the material frame; it is rotated here.
+        """
+        a = state.history[:, _rm.H_ALPHA:_rm.H_ALPHA + 6].copy()
+        if not self.use_axes:
+            return a
+        Q = self.axes_of(state)
+        T = np.empty((len(state), 3, 3))
+        for k, (i, j) in enumerate([(0, 0), (1, 1), (2, 2), (0, 1), (1, 2), (0, 2)]):
+            T[:, i, j] = a[:, k]
+            T[:, j, i] = a[:, k]
+        G = np.einsum("nia,nab,njb->nij", Q, T, Q)
+        return np.stack([G[:, i, j] for i, j in
+                         [(0, 0), (1, 1), (2, 2), (0, 1), (1, 2), (0, 2)]], axis=1)
 
     def yield_function(self, state: MaterialState) -> np.ndarray:
         """``f = sigma_eq(sigma - alpha) - R`` of every point, Pa (<= 0 inside)."""
@@ -289,7 +302,7 @@ class ElasticPlastic(Material):
         epsdot = np.ascontiguousarray(state.history[:, _rm.H_RATE])
         _rm.hill_yield_function(state.stress, state.history, state.eps_p, epsdot, self._an,
                                 self._ash, self._hard, self.rate.kind, self.rate.params,
-                                self._tab, None, int(self.use_axes), out)
+                                self._tab, int(self.use_axes), out)
         return out
 
     def flow_stress(self, eps_p, strain_rate=0.0) -> np.ndarray:
