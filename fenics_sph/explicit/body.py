@@ -310,7 +310,16 @@ class ExplicitBody:
 
     def _check_mesh(self) -> None:
         d = self._detj0.reshape(self.num_cells, self.nqp)
-        vol = np.abs(d) @ self._qweights
+        if self._kind in (_kernels.QUADRILATERAL, _kernels.HEXAHEDRON):
+            # the Jacobian of a tangled Q1 cell may keep its sign at the Gauss points and
+            # change it at a vertex: check the vertices too
+            import basix
+
+            verts = np.asarray(basix.geometry(_compat.basix_cell(self.mesh)), dtype=float)
+            e = _compat.expression(ufl.JacobianDeterminant(self.mesh), verts, self.mesh)
+            dv = _compat.eval_expression(e, self.mesh, self._cells)
+            d = np.hstack([d, dv.reshape(self.num_cells, -1)])
+        vol = np.abs(d[:, : self.nqp]) @ self._qweights
         scale = np.max(vol) if vol.size else 0.0
         scale = self.comm.allreduce(scale, op=MPI.MAX)
         bad = np.flatnonzero((np.abs(d).min(axis=1) <= 1e-10 * scale)
@@ -476,12 +485,13 @@ class ExplicitBody:
         ok = bool(np.all(np.isfinite(f)))
         if not self.comm.allreduce(not ok, op=MPI.LOR):
             return
-        msg = f"body {self.name!r}: non-finite nodal force at step {step}, t = {t:.6e} s"
+        where = None
         if not ok:
             i = int(np.flatnonzero(~np.isfinite(f))[0]) // self.gdim
-            x = self._dof_coordinates()[i]
-            msg += f", node at {x.tolist()}"
-        raise SimulationError(msg)
+            where = f"node at {self._dof_coordinates()[i].tolist()} (reference position)"
+        where = next(m for m in self.comm.allgather(where) if m)
+        raise SimulationError(f"body {self.name!r}: non-finite nodal force at step {step}, "
+                              f"t = {t:.6e} s, {where}")
 
     def advance(self, dt_n: float, dt_next: float, t: float) -> None:
         """a = f/m, v^(n+1/2) = v^(n-1/2) + dt_n a, boundary conditions, x^(n+1)."""
@@ -541,7 +551,7 @@ class ExplicitBody:
     def _raise_if(self, local_bad: bool, describe: Callable[[], str]) -> None:
         if not self.comm.allreduce(bool(local_bad), op=MPI.LOR):
             return
-        where = describe() if local_bad else "on another rank"
+        where = next(m for m in self.comm.allgather(describe() if local_bad else None) if m)
         raise SimulationError(f"body {self.name!r}, step {self._step}, t = {self._t:.6e} s: "
                               f"{where}")
 
