@@ -172,7 +172,7 @@ def _stiff(cn, cs, sc, v, out):
     out[5] = sc * cs[2] * v[5]
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def flow_stress(hard, rate_kind, rate_params, tab, lam, epsdot):
     r"""Surface radius ``R(lam, epsdot)`` and ``dR/dlam``; also the kinematic modulus.
 
@@ -228,7 +228,7 @@ def _interp(tab, row, x):
     return (1.0 - t) * tab[row, j] + t * tab[row, j + 1]
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def return_map_point(xi, an, ash, mn, ms, hard, rate_kind, rate_params, tab, lam_n, epsdot,
                      tol, max_iter, work):
     r"""Closest-point (backward Euler) return of a trial relative stress to the Hill surface.
