@@ -121,6 +121,10 @@ class ParticleBody:
         domain: ``(lower, upper)`` corners, m: a particle outside stops the run.
         skin: Verlet skin of the neighbour list, a fraction of 2h (default 0.1): the list
             is rebuilt only when particles have moved far enough to need it.
+        damping: velocity damping coefficient ``c_d``, 1/s (``a -= c_d v``): dynamic
+            relaxation to let a body settle (e.g. a water column under gravity). It
+            dissipates energy, reported as ``damping_work``. Default 0 (off).
+        damping_until: time, s, after which the damping stops (default: never).
 
     References: thesis ch. 2 (SPH, Eq. 2.113-2.152), ch. 4.3 (the DYNA3D SPH), ch. 8 (TLSPH).
     """
@@ -133,7 +137,7 @@ class ParticleBody:
                  corrected: bool = False, formulation: str = "updated",
                  gravity: Sequence[float] | None = None, xsph: float = 0.0,
                  courant: float = 0.3, variable_h: bool = False, domain=None,
-                 skin: float = 0.1):
+                 skin: float = 0.1, damping: float = 0.0, damping_until: float | None = None):
         if dim is not None and int(dim) not in (1, 2, 3):
             raise ValueError(f"dim={dim!r}: must be 1, 2 or 3")
         x = _as_points("positions", positions, None if dim is None else int(dim))
@@ -177,10 +181,14 @@ class ParticleBody:
         self._kind = kernel_kind(kernel)
         self.h_rule = h_rule
         self._hrule = hrule_code(h_rule)
-        for nm, val in (("alpha", alpha), ("beta", beta), ("xsph", xsph)):
+        for nm, val in (("alpha", alpha), ("beta", beta), ("xsph", xsph),
+                        ("damping", damping)):
             if not (np.isfinite(val) and val >= 0.0):
                 raise ValueError(f"{nm}={val!r}: must be a finite number >= 0")
         self.alpha, self.beta, self.xsph = float(alpha), float(beta), float(xsph)
+        self.damping = float(damping)
+        self.damping_until = None if damping_until is None else float(damping_until)
+        self.damping_work = 0.0
         if density_method not in ("continuity", "summation"):
             raise ValueError(f"density_method={density_method!r}: must be 'continuity' or "
                              "'summation'")
@@ -649,7 +657,15 @@ class ParticleBody:
         ``x^(n+1) = x^n + dt_next v^(n+1/2)`` (theory.md section 3, steps 5-8)."""
         t0 = time.perf_counter()
         self.a[:] = self.force / self.m[:, None]
-        self.v += dt_n * self.a
+        if self.damping > 0.0 and (self.damping_until is None or t < self.damping_until):
+            # semi-implicit damping: v <- (v + dt a) / (1 + dt c_d)
+            v_old = self.v.copy()
+            self.v += dt_n * self.a
+            self.v /= 1.0 + dt_n * self.damping
+            self.damping_work += float(np.sum(self.m[:, None] * (
+                0.5 * (v_old + self.v) * (v_old + dt_n * self.a - self.v))))
+        else:
+            self.v += dt_n * self.a
         self.t = float(t) + dt_next
         self._apply_prescribed(t + 0.5 * dt_next)
         if not self.active.all():
@@ -674,11 +690,13 @@ class ParticleBody:
     def energies(self) -> dict[str, float]:
         """Energies, J: ``kinetic`` (with ``v^(n+1/2)``), ``internal`` (``sum m e``,
         including the artificial-viscosity heat), ``external_work`` (gravity),
-        ``viscous_work`` (the heat made by the artificial viscosity, part of internal)."""
+        ``viscous_work`` (the heat made by the artificial viscosity, part of internal),
+        ``damping_work`` (the energy removed by the velocity damping, if any)."""
         return {"kinetic": 0.5 * float(np.sum(self.m[:, None] * self.v ** 2)),
                 "internal": float(np.dot(self.m, self.state.e)),
                 "external_work": self.external_work,
-                "viscous_work": self.viscous_work}
+                "viscous_work": self.viscous_work,
+                "damping_work": self.damping_work}
 
     def check_forces(self, step: int, t: float) -> None:
         """Raise SimulationError for a non-finite force or a particle outside the domain."""
