@@ -729,7 +729,8 @@ def von_mises_update(stress, rho, e, eps_p, history, D, W, dt, lam, mu, sigma_y,
     ``q_tr = sqrt(3/2 s_tr:s_tr)``,
 
     .. math:: \Delta\lambda = \frac{q_{tr} - R_n}{3\mu + H'},\quad
-              s = s_{tr}\,(1 - 3\mu\Delta\lambda/q_{tr}),\quad
+              \mathrm{dev}\,\sigma = \mathrm{dev}\,\sigma_{tr}
+              - 3\mu\Delta\lambda\, s_{tr}/q_{tr},\quad
               \Delta\alpha = \tfrac23 (1-\beta) H' \tfrac32\Delta\lambda\, s_{tr}/q_{tr}
 
     (Simo and Hughes, Computational Inelasticity, Box 3.2; thesis ch. 5.2.5).
@@ -737,16 +738,30 @@ def von_mises_update(stress, rho, e, eps_p, history, D, W, dt, lam, mu, sigma_y,
     """
     n = stress.shape[0]
     want_dep = dep_out.shape[0] == n
-    for i in prange(n):
+    nchunk = (n + CHUNK - 1) // CHUNK
+    for ic in prange(nchunk):
         rw = np.empty((3, 3))
         sig = np.empty(6)
         alp = np.empty(6)
+        old = np.empty(6)
+        s = np.empty(6)
+        for i in range(ic * CHUNK, min(n, (ic + 1) * CHUNK)):
+            _vm_point(i, stress, rho, e, eps_p, history, D, W, dt, lam, mu, sigma_y, hp,
+                      beta, c_out, dep_out, want_dep, rw, sig, alp, old, s)
+
+
+@njit(cache=True, inline="always")
+def _vm_point(i, stress, rho, e, eps_p, history, D, W, dt, lam, mu, sigma_y, hp, beta,
+              c_out, dep_out, want_dep, rw, sig, alp, old, s):
+    """One point of :func:`von_mises_update` (scratch arrays from the caller)."""
+    if True:
         _cayley(W[i], dt, rw)
         d = D[i]
         for k in range(6):
             sig[k] = stress[i, k]
             alp[k] = history[i, k]
-        old = sig.copy()
+        for k in range(6):
+            old[k] = sig[k]
         _rot_out(sig, rw)
         _rot_out(alp, rw)
         trd = d[0, 0] + d[1, 1] + d[2, 2]
@@ -757,7 +772,6 @@ def von_mises_update(stress, rho, e, eps_p, history, D, W, dt, lam, mu, sigma_y,
         sig[4] += dt * mu * (d[1, 2] + d[2, 1])
         sig[5] += dt * mu * (d[0, 2] + d[2, 0])
         m = (sig[0] + sig[1] + sig[2]) / 3.0
-        s = np.empty(6)
         for k in range(6):
             s[k] = sig[k] - alp[k]
         ms = (s[0] + s[1] + s[2]) / 3.0
