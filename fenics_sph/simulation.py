@@ -92,7 +92,7 @@ class Simulation:
         self._outputs: list = []
         self._histories: list = []
         self._hooks: list[tuple[Callable, int]] = []
-        self._external_work = 0.0
+        self._t_stop: float | None = None
 
     # -- set-up -----------------------------------------------------------------------
     def output(self, writer) -> None:
@@ -157,6 +157,14 @@ class Simulation:
             if self.contact is not None:
                 self.contact.add_forces(self.bodies)
             dt_next = self.critical_dt()
+            if self._t_stop is not None:
+                # land on the stop time in one or two equal steps: a lone sliver of a step
+                # after full ones makes the variable-step scheme unstable near the limit
+                remaining = self._t_stop - t
+                if remaining <= dt_next * (1.0 + 1e-12):
+                    dt_next = remaining
+                elif remaining < 2.0 * dt_next:
+                    dt_next = 0.5 * remaining
             if not (math.isfinite(dt_next) and dt_next > 0.0):
                 raise SimulationError(
                     f"step {n}, t = {t:.6e} s: the critical time step is {dt_next!r}")
@@ -183,8 +191,8 @@ class Simulation:
             progress: float | None = None) -> "Simulation":
         """Step until ``t_end`` (s, > current time) or ``max_steps`` steps.
 
-        The last step is shortened to land on ``t_end`` exactly only when that does not
-        exceed the stable step. ``progress``: log a line every that many seconds of wall
+        The run lands on ``t_end`` exactly: the last one or two steps share the remaining
+        time equally (never a lone sliver of a step, which destabilises the scheme). ``progress``: log a line every that many seconds of wall
         time (rank 0).
         """
         try:
@@ -198,13 +206,11 @@ class Simulation:
         self.initialize()
         wall0 = last = time.perf_counter()
         steps0 = self.step_count
-        saved_max = self.dt_max
+        self._t_stop = t_end
         try:
             while self.t < t_end * (1.0 - 1e-14):
                 if max_steps is not None and self.step_count - steps0 >= max_steps:
                     break
-                remaining = t_end - self.t
-                self.dt_max = remaining if saved_max is None else min(saved_max, remaining)
                 self.step()
                 now = time.perf_counter()
                 if progress is not None and now - last > progress and self.comm.rank == 0:
@@ -213,7 +219,7 @@ class Simulation:
                              self.t, self.step_count, self.dt, rate)
                     last = now
         finally:
-            self.dt_max = saved_max
+            self._t_stop = None
         return self
 
     def close(self) -> None:

@@ -446,11 +446,13 @@ class ExplicitBody:
                        lambda: self._where_qp(int(np.flatnonzero(~np.isfinite(
                            st.stress).all(axis=1))[0]), "has a non-finite stress"))
         if self._q1 > 0.0 or self._q2 > 0.0:
+            q_old = self._q.copy()
             _kernels.bulk_viscosity(self._D, st.rho, self._c, self._length, self.nqp,
                                     self._q1, self._q2, self._q)
             if dt > 0.0:
+                # trapezoidal in q, as the stress work: consistent with the nodal forces
                 vol = np.abs(detj) * np.tile(self._qweights, self.num_cells)
-                _, pq = _kernels.sum_power(st.stress, self._q, self._D, vol)
+                _, pq = _kernels.sum_power(st.stress, 0.5 * (q_old + self._q), self._D, vol)
                 self.viscous_work -= dt * pq
         _kernels.assembly_stress(st.stress, self._q, g, self._sig_asm)
         self.sigma_q.x.array.reshape(-1, g * g)[self._qdofs] = self._sig_asm
