@@ -167,3 +167,22 @@ def test_energy_equals_stress_work(cyclic):
                      / r.rho[1:])
     assert r.e[-1] == pytest.approx(work[-1], rel=1e-6)
     assert r.e[-1] > 0
+
+
+def test_per_point_axes_and_aopt_vectors():
+    """Per-point axes (set_axes) give each point its own directional yield stress."""
+    th = np.radians([0.0, 30.0, 90.0])
+    Q = fm.axes_from_vectors(np.stack([np.cos(th), np.sin(th), 0 * th], axis=1),
+                             np.stack([-np.sin(th), np.cos(th), 0 * th], axis=1))
+    assert np.allclose(Q, [fm.rotation_about("z", t) for t in th], atol=1e-14)
+    m = fm.Hill48(70e9, 0.33, 2710.0, 360e6, 0.0, 1.0, **AL2024)
+    st = m.create_state(3)
+    m.set_axes(st, Q)
+    # drive all three points with the same uniaxial stress along x: first the elastic
+    # stress state sigma_xx = s, then check which points lie outside the surface
+    s = 0.5 * (m.directional_yield(th[0]) + m.directional_yield(th[2]))
+    st.stress[:, 0] = s
+    f = m.yield_function(st)
+    closed = np.array([m.directional_yield(t) for t in th])
+    # f = R (s / sigma_theta - 1) for a uniaxial stress
+    assert np.allclose(f, m.yield_radius * (s / closed - 1.0), rtol=1e-12, atol=1e-3)
