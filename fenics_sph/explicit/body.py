@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import inspect
 import math
+import time
 from typing import Callable, Sequence
 
 import numpy as np
@@ -139,8 +140,13 @@ class ExplicitBody:
         if qdofs.shape[1] != self.nqp:
             raise RuntimeError("quadrature space and rule disagree")  # pragma: no cover
         self._qdofs = qdofs.ravel()
-        self._grad_expr = _compat.expression(ufl.grad(self.v), pts, mesh)
-        self._detj_expr = _compat.expression(ufl.JacobianDeterminant(mesh), pts, mesh)
+        # one expression for grad(v) and det J: the geometry is evaluated once per point
+        gv = ufl.grad(self.v)
+        detj = ufl.JacobianDeterminant(mesh)
+        self._kin_expr = _compat.expression(
+            ufl.as_vector([gv[i, j] for i in range(gdim) for j in range(gdim)] + [detj]),
+            pts, mesh)
+        self._detj_expr = _compat.expression(detj, pts, mesh)
         self._dx = ufl.dx(domain=mesh, metadata={"quadrature_degree": q,
                                                  "quadrature_scheme": "default"})
         w = ufl.TestFunction(V)
@@ -183,6 +189,9 @@ class ExplicitBody:
         self._step = 0
         self._t = 0.0
         self._v_prev = None          # v^(n-1/2), owned entries
+        #: wall time (s) spent per phase of the step, accumulated
+        self.timings = dict.fromkeys(("gradient", "stress update", "assembly", "integration",
+                                      "other"), 0.0)
         self.external_work = 0.0     # local accumulators (owned), reduced in energies()
         self.viscous_work = 0.0
 
@@ -429,10 +438,12 @@ class ExplicitBody:
         dt = float(dt)
         if dt > 0.0:
             self._set_geometry(self.u.x.array - 0.5 * dt * self.v.x.array)
+        t0 = time.perf_counter()
         n, g = self.num_cells * self.nqp, self.gdim
-        gradv = _compat.eval_expression(self._grad_expr, self.mesh, self._cells)
-        gradv = gradv.reshape(n, g, g)
-        detj = self._eval_detj()
+        kin = _compat.eval_expression(self._kin_expr, self.mesh, self._cells)
+        kin = kin.reshape(n, g * g + 1)
+        gradv = kin[:, : g * g].reshape(n, g, g)
+        detj = np.ascontiguousarray(kin[:, g * g])
         st = self.state
         bad = _kernels.kinematics(gradv, detj, self._detj0, self.material.rho0,
                                   self._D, self._W, st.rho)
@@ -441,7 +452,9 @@ class ExplicitBody:
             self._set_geometry(self.u.x.array)
         self._raise_if(bad >= 0, lambda: self._where_qp(bad, "inverted (its Jacobian "
                                                         "determinant changed sign)"))
+        t1 = time.perf_counter()
         self._c = self.material.update(st, self._D, self._W, dt)
+        t2 = time.perf_counter()
         self._raise_if(not np.all(np.isfinite(st.stress)),
                        lambda: self._where_qp(int(np.flatnonzero(~np.isfinite(
                            st.stress).all(axis=1))[0]), "has a non-finite stress"))
@@ -456,13 +469,21 @@ class ExplicitBody:
                 self.viscous_work -= dt * pq
         _kernels.assembly_stress(st.stress, self._q, g, self._sig_asm)
         self.sigma_q.x.array.reshape(-1, g * g)[self._qdofs] = self._sig_asm
+        t3 = time.perf_counter()
+        tm = self.timings
+        tm["gradient"] += t1 - t0
+        tm["stress update"] += t2 - t1
+        tm["other"] += t3 - t2
 
     def compute_forces(self, t: float) -> None:
         """force := f_ext - f_int at x^n, t^n (collective)."""
+        t0 = time.perf_counter()
         fi = self._f_int.x.array
         fi[:] = 0.0
         fem.assemble_vector(fi, self._f_int_form)
         _compat.scatter_reverse_add(self._f_int.x)
+        t1 = time.perf_counter()
+        self.timings["assembly"] += t1 - t0
         fe = self._f_ext.x.array
         fe[:] = self._gravity_force
         if self._ext_form is not None:
@@ -472,6 +493,7 @@ class ExplicitBody:
             fem.assemble_vector(fe, self._ext_form)
             _compat.scatter_reverse_add(self._f_ext.x)
         self.force.x.array[:] = fe - fi
+        self.timings["other"] += time.perf_counter() - t1
 
     def critical_dt(self) -> float:
         """``min_e l_e / c_e`` with the bulk-viscosity correction, s (collective MIN)."""
@@ -497,6 +519,7 @@ class ExplicitBody:
 
     def advance(self, dt_n: float, dt_next: float, t: float) -> None:
         """a = f/m, v^(n+1/2) = v^(n-1/2) + dt_n a, boundary conditions, x^(n+1)."""
+        t0 = time.perf_counter()
         no = self._n_owned
         v = self.v.x.array
         m = self.mass.x.array[:no]
@@ -518,6 +541,7 @@ class ExplicitBody:
         self._set_geometry(self.u.x.array)
         self._t = t + dt_next
         self._step += 1
+        self.timings["integration"] += time.perf_counter() - t0
 
     def _apply_bcs(self, v: np.ndarray, t: float, owned_only: bool = False) -> None:
         g = self.gdim
