@@ -87,6 +87,35 @@ def kernel_dw(kind, dim, r, h):
 
 
 @njit(cache=True, inline="always")
+def kernel_fw(kind, dim, r, ih):
+    """``(dW/dr)/r`` for ``r > 0`` given the inverse smoothing length ``ih = 1/h``
+    (1/m^(dim+2)); the form the pair loops use, with one division fewer."""
+    q = r * ih
+    ih2 = ih * ih
+    if kind == CUBIC:
+        if dim == 1:
+            s = 2.0 / 3.0 * ih2 * ih
+        elif dim == 2:
+            s = 10.0 / (7.0 * np.pi) * ih2 * ih2
+        else:
+            s = 1.0 / np.pi * ih2 * ih2 * ih
+        if q < 1.0:
+            return s * (-3.0 + 2.25 * q)
+        if q < 2.0:
+            t = 2.0 - q
+            return -s * 0.75 * t * t / q
+        return 0.0
+    if q >= 2.0:
+        return 0.0
+    t = 1.0 - 0.5 * q
+    if dim == 1:
+        return -5.0 / 8.0 * ih2 * ih * 3.0 * t * t
+    if dim == 2:
+        return -7.0 / (4.0 * np.pi) * ih2 * ih2 * 5.0 * t * t * t
+    return -21.0 / (16.0 * np.pi) * ih2 * ih2 * ih * 5.0 * t * t * t
+
+
+@njit(cache=True, inline="always")
 def pair_h(hrule, hi, hj):
     """The pair smoothing length: mean (``hrule = 0``) or max (``hrule = 1``)."""
     if hrule == 0:
@@ -217,14 +246,14 @@ def neighbour_search(xq, hq, xs, hs, dim, hrule, radius, max_cells_factor, sort_
     per-query passes run in parallel.
 
     Returns:
-        offsets (nq + 1,) int64 and idx (nnz,) int64: the CSR neighbour list (each row
+        offsets (nq + 1,) int64 and idx (nnz,) int32: the CSR neighbour list (each row
         sorted when ``sort_rows``; otherwise in cell order, still deterministic).
     """
     nq = xq.shape[0]
     ns = xs.shape[0]
     offsets = np.zeros(nq + 1, dtype=np.int64)
     if nq == 0 or ns == 0:
-        return offsets, np.zeros(0, dtype=np.int64)
+        return offsets, np.zeros(0, dtype=np.int32)
     hmax = 0.0
     for i in range(nq):
         hmax = max(hmax, hq[i])
@@ -252,12 +281,12 @@ def neighbour_search(xq, hq, xs, hs, dim, hrule, radius, max_cells_factor, sort_
     for d in range(dim):
         ncell[d] = int(np.floor((hi[d] - lo[d]) / cell)) + 1
     order, start = bin_sources(xs, dim, lo, cell, ncell)
-    dummy = np.zeros(0, dtype=np.int64)
+    dummy = np.zeros(0, dtype=np.int32)
     _search_pass(xq, hq, xs, hs, dim, hrule, radius, lo, cell, ncell, order, start,
                  offsets, dummy, False)
     for i in range(nq):
         offsets[i + 1] += offsets[i]
-    idx = np.empty(offsets[nq], dtype=np.int64)
+    idx = np.empty(offsets[nq], dtype=np.int32)
     _search_pass(xq, hq, xs, hs, dim, hrule, radius, lo, cell, ncell, order, start,
                  offsets, idx, True)
     if sort_rows:
@@ -439,8 +468,7 @@ def strain_rate(x, v, m, rho, h, offsets, idx, n_owned, dim, kind, hrule, correc
             hij = pair_h(hrule, hi, h[j])
             if r2 == 0.0 or r2 >= 4.0 * hij * hij:
                 continue
-            r = np.sqrt(r2)
-            fw = kernel_dw(kind, dim, r, hij) / r
+            fw = kernel_fw(kind, dim, np.sqrt(r2), 1.0 / hij)
             g0 = fw * dx0
             g1 = fw * dx1
             g2 = fw * dx2
@@ -595,6 +623,12 @@ def momentum(x, v, m, rho, h, c, stress, offsets, idx, n_owned, dim, kind, hrule
         momentum_general(x, v, m, rho, h, c, stress, offsets, idx, n_owned, dim, kind, hrule,
                          alpha, beta, corrected, C, force, dedt)
         return
+    n = x.shape[0]
+    A = np.empty((n, 6))           # sigma / rho^2 of every row, owned and ghost
+    for j in prange(n):
+        rj2 = 1.0 / (rho[j] * rho[j])
+        for k in range(6):
+            A[j, k] = stress[j, k] * rj2
     for i in prange(n_owned):
         xi0 = x[i, 0]
         xi1 = _comp(x, i, 1, dim)
@@ -602,13 +636,12 @@ def momentum(x, v, m, rho, h, c, stress, offsets, idx, n_owned, dim, kind, hrule
         vi0 = v[i, 0]
         vi1 = _comp(v, i, 1, dim)
         vi2 = _comp(v, i, 2, dim)
-        ri2 = 1.0 / (rho[i] * rho[i])
-        sxx = stress[i, 0] * ri2
-        syy = stress[i, 1] * ri2
-        szz = stress[i, 2] * ri2
-        sxy = stress[i, 3] * ri2
-        syz = stress[i, 4] * ri2
-        szx = stress[i, 5] * ri2
+        sxx = A[i, 0]
+        syy = A[i, 1]
+        szz = A[i, 2]
+        sxy = A[i, 3]
+        syz = A[i, 4]
+        szx = A[i, 5]
         hi = h[i]
         ci = c[i]
         rhoi = rho[i]
@@ -625,8 +658,7 @@ def momentum(x, v, m, rho, h, c, stress, offsets, idx, n_owned, dim, kind, hrule
             hij = pair_h(hrule, hi, h[j])
             if r2 == 0.0 or r2 >= 4.0 * hij * hij:
                 continue
-            r = np.sqrt(r2)
-            fw = kernel_dw(kind, dim, r, hij) / r
+            fw = kernel_fw(kind, dim, np.sqrt(r2), 1.0 / hij)
             g0 = fw * dx0
             g1 = fw * dx1
             g2 = fw * dx2
@@ -638,13 +670,12 @@ def momentum(x, v, m, rho, h, c, stress, offsets, idx, n_owned, dim, kind, hrule
             if vx < 0.0:
                 mu = hij * vx / (r2 + 0.01 * hij * hij)
                 pi = (-alpha * 0.5 * (ci + c[j]) * mu + beta * mu * mu) / (0.5 * (rhoi + rho[j]))
-            rj2 = 1.0 / (rho[j] * rho[j])
-            axx = sxx + stress[j, 0] * rj2 - pi
-            ayy = syy + stress[j, 1] * rj2 - pi
-            azz = szz + stress[j, 2] * rj2 - pi
-            axy = sxy + stress[j, 3] * rj2
-            ayz = syz + stress[j, 4] * rj2
-            azx = szx + stress[j, 5] * rj2
+            axx = sxx + A[j, 0] - pi
+            ayy = syy + A[j, 1] - pi
+            azz = szz + A[j, 2] - pi
+            axy = sxy + A[j, 3]
+            ayz = syz + A[j, 4]
+            azx = szx + A[j, 5]
             mj = m[j]
             f0 += mj * (axx * g0 + axy * g1 + azx * g2)
             f1 += mj * (axy * g0 + ayy * g1 + ayz * g2)

@@ -552,6 +552,7 @@ class ParticleBody:
         """
         self.initialize(self.t)
         t0 = time.perf_counter()
+        nb0 = self.timings["neighbours"]
         dt = float(dt)
         n, d = self.n_owned, self.dim
         if self.formulation == "total_lagrangian":
@@ -577,7 +578,6 @@ class ParticleBody:
         else:
             x_half = self.x - 0.5 * dt * self.v if dt > 0.0 else self.x
             self._ensure_neighbours(x_half)
-            tn = time.perf_counter()
             nl = self.nlist
             xa, va, ma, ra, ha, _ = self._all(x_half)
             if self.corrected:
@@ -604,13 +604,14 @@ class ParticleBody:
                                           f"{self.step}, t = {self.t:.6e} s")
             if self.variable_h:
                 self.h[:] = self.h0 * (self.rho0 / self.state.rho) ** (1.0 / d)
-            t0 += time.perf_counter() - tn  # neighbour time is counted apart
         if not self.active.all():
             self.L[~self.active] = 0.0
         K.split_velocity_gradient(self.L, n, self.D, self.W)
         self.c[:] = self.material.update(self.state, self.D, self.W, dt)
         self._check_state_finite(self.state.stress.sum(axis=1), "stress")
-        self.timings["density"] += time.perf_counter() - t0
+        # the neighbour search inside this call is counted apart
+        self.timings["density"] += (time.perf_counter() - t0
+                                    - (self.timings["neighbours"] - nb0))
 
     def compute_forces(self, t: float) -> None:
         """Internal (Eq. 2.144 or 8.18, with artificial viscosity) plus gravity forces at

@@ -82,7 +82,10 @@ def kernel_gradient(r, h, dim: int, kernel: str = "cubic") -> np.ndarray:
 
 class NeighbourList(NamedTuple):
     """A CSR neighbour list: the neighbours of query ``i`` are
-    ``indices[offsets[i]:offsets[i + 1]]`` (indices into the source points, sorted)."""
+    ``indices[offsets[i]:offsets[i + 1]]`` (indices into the source points).
+
+    ``offsets`` is int64 (nq + 1,), ``indices`` int32 (half the memory traffic of int64 in
+    the pair loops)."""
 
     offsets: np.ndarray
     indices: np.ndarray
