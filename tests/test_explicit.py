@@ -208,3 +208,45 @@ def test_time_step_is_stable_and_energy_conserving():
             sim.step()
         e1 = sim.energies()["total"]
         assert abs(e1 - e0) < 1e-5 * e0, (cell, e0, e1)
+
+
+@pytest.mark.mpi
+def test_traction_drives_the_stress_it_applies(comm):
+    """A pressure p on the end of a confined bar sends a wave with sigma_xx = -p behind it
+    and particle velocity p / (rho c)."""
+    body = confined_bar(comm, n=200)
+    p = 50e6
+    body.traction(lambda x: np.isclose(x[0], 0.0), lambda t: (p, 0.0, 0.0))
+    sim = fs.Simulation([body])
+    sim.run(100e-6)
+    mat = steel()
+    s = body.stress_cells()[:, 0]
+    xc = body._X0[body._gdofs[: body.num_cells]].mean(axis=1)[:, 0]
+    front = mat.c0 * sim.t
+    sxx = np.concatenate(comm.allgather(s[(xc > 0.05) & (xc < front - 0.1)]))
+    assert np.all(np.abs(sxx + p) < 0.03 * p), (sxx.min(), sxx.max())
+    x, v = gather_nodal(body, body.v.x.array)
+    sel = (x[:, 0] > 0.05) & (x[:, 0] < front - 0.1)
+    assert np.allclose(v[sel, 0], p / (mat.rho0 * mat.c0), rtol=0.03)
+
+
+@pytest.mark.mpi
+def test_non_reflecting_end_absorbs_the_wave(comm):
+    """A pulse runs into an impedance boundary: almost nothing comes back, whereas a free
+    end reflects all of it."""
+    mat = steel()
+    L, v0, T = 0.5, 10.0, 20e-6
+    reflected = {}
+    for absorbing in (True, False):
+        body = confined_bar(comm, length=L, n=100)
+        body.prescribe_velocity(lambda x: np.isclose(x[0], 0.0), (v0, 0, 0), components=[0],
+                                until=T)
+        if absorbing:
+            body.non_reflecting(lambda x: np.isclose(x[0], L))
+        sim = fs.Simulation([body])
+        sim.run((L + 0.5 * L) / mat.c0)  # the pulse hit the end and would be half way back
+        e = sim.energies()
+        reflected[absorbing] = e["kinetic"] + e["internal"] - e["viscous_work"]
+        work = e["external_work"]
+    assert reflected[False] > 0.8 * work
+    assert reflected[True] < 0.05 * reflected[False], reflected

@@ -185,6 +185,8 @@ class ExplicitBody:
         self._nonreflecting: list = []
         self._ext_forms: list = []
         self._facet_tags = None
+        self._dash_nodes = np.zeros(0, dtype=np.int64)
+        self._dash = np.zeros((0, gdim, gdim))
         self._initialized = False
         self._step = 0
         self._t = 0.0
@@ -420,18 +422,53 @@ class ExplicitBody:
                 self._traction_consts.append((const, value))
                 forms.append(ufl.inner(const, self._w) * ds(k + 1))
             if self._nonreflecting:
-                cp, cs = self._wave_speeds()
-                n = ufl.FacetNormal(self.mesh)
-                rho = self.material.rho0
-                vn = ufl.inner(self.v, n)
-                vt = self.v - vn * n
-                for k in range(len(self._nonreflecting)):
-                    forms.append(-rho * (cp * vn * ufl.inner(n, self._w)
-                                         + cs * ufl.inner(vt, self._w)) * ds(nt + k + 1))
+                self._assemble_dashpots(ds, range(nt + 1, nt + 1 + len(self._nonreflecting)))
         self._ext_form = fem.form(sum(forms[1:], forms[0])) if forms else None
         self._initialized = True
         self._apply_bcs(self.v.x.array, self._t)
         _compat.scatter_forward(self.v.x)
+
+    def _assemble_dashpots(self, ds, tags) -> None:
+        """Lumped impedance of the non-reflecting facets: per node the tensor
+        ``C_i = int rho (c_p n n^T + c_s (I - n n^T)) N_i ds`` (kg/s), on the reference
+        configuration."""
+        g = self.gdim
+        cp, cs = self._wave_speeds()
+        rho = self.material.rho0
+        n = ufl.FacetNormal(self.mesh)
+        dsum = ds(tags[0])
+        for t in list(tags)[1:]:
+            dsum = dsum + ds(t)
+        cols = []
+        tmp = fem.Function(self.V)
+        for b in range(g):
+            e = ufl.as_vector([1.0 if k == b else 0.0 for k in range(g)])
+            col = rho * (cp * n * n[b] + cs * (e - n * n[b]))
+            tmp.x.array[:] = 0.0
+            fem.assemble_vector(tmp.x.array, fem.form(ufl.inner(col, self._w) * dsum))
+            _compat.scatter_reverse_add(tmp.x)
+            cols.append(tmp.x.array[: self._n_owned].reshape(-1, g).copy())
+        C = np.stack(cols, axis=2)  # (node, a, b)
+        nodes = np.flatnonzero(np.abs(C).sum(axis=(1, 2)) > 0.0)
+        self._dash_nodes, self._dash = nodes, C[nodes]
+
+    def _apply_dashpots(self, v_old, v_new, m, dt_n) -> float:
+        """Central-difference (unconditionally stable) dashpots at the impedance nodes:
+        ``(m + dt/2 C) v+ = m v+_explicit - dt/2 C v-``. Returns their work, J."""
+        g = self.gdim
+        idx = self._dash_nodes
+        if idx.size == 0 or dt_n == 0.0:
+            return 0.0
+        vo = v_old.reshape(-1, g)[idx]
+        vn = v_new.reshape(-1, g)[idx]
+        mm = m.reshape(-1, g)[idx, 0]
+        C = self._dash
+        A = mm[:, None, None] * np.eye(g) + 0.5 * dt_n * C
+        rhs = mm[:, None] * vn - 0.5 * dt_n * np.einsum("nab,nb->na", C, vo)
+        v = np.linalg.solve(A, rhs[..., None])[..., 0]
+        v_new.reshape(-1, g)[idx] = v
+        va = 0.5 * (vo + v)
+        return -dt_n * float(np.einsum("na,nab,nb->", va, C, va))
 
     def update_state(self, dt: float) -> None:
         """Strain rate and spin at x^(n-1/2) from v^(n-1/2); stress to sigma^n (collective)."""
@@ -526,6 +563,7 @@ class ExplicitBody:
         v_old = v[:no].copy()
         self._v_prev = v_old
         v_new = v_old + dt_n * self.force.x.array[:no] / m
+        self.external_work += self._apply_dashpots(v_old, v_new, m, dt_n)
         v_free = v_new.copy()
         v[:no] = v_new
         self._apply_bcs(v, t + 0.5 * dt_next, owned_only=True)
