@@ -162,3 +162,17 @@ def test_bad_orthotropic_and_axes():
 def test_public_api_names_exist():
     for name in fm.__all__:
         assert hasattr(fm, name), name
+
+
+def test_zero_time_step_leaves_state_finite_and_unchanged():
+    tab = fm.TabulatedRate([0.0, 10.0], yield_stress=[SY, 2 * SY])
+    m = fm.Hill48(E, NU, RHO, SY, EP, 0.5, R=2.0, P=0.7, rate=tab)
+    s = m.create_state(4)
+    rng = np.random.default_rng(0)
+    D = rng.normal(size=(4, 3, 3)) * 1e3
+    D = 0.5 * (D + D.transpose(0, 2, 1))
+    m.update(s, D, np.zeros_like(D), 1e-5)
+    before = s.stress.copy()
+    m.update(s, D, np.zeros_like(D), 0.0)
+    assert np.all(np.isfinite(s.history))
+    assert np.array_equal(s.stress, before)

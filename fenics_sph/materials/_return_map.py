@@ -213,6 +213,14 @@ def flow_stress(hard, rate_kind, rate_params, tab, lam, epsdot):
     return k * s * phi, k * k * ds * phi, 2.0 / 3.0 * (1.0 - beta) * hp
 
 
+@njit(cache=True, parallel=True)
+def flow_stresses(hard, rate_kind, rate_params, tab, lam, epsdot, out):
+    """:func:`flow_stress` (the radius R only) of arrays ``lam``, ``epsdot`` into ``out``."""
+    for i in prange(lam.shape[0]):
+        R, _, _ = flow_stress(hard, rate_kind, rate_params, tab, lam[i], epsdot[i])
+        out[i] = R
+
+
 @njit(cache=True, inline="always")
 def _interp(tab, row, x):
     """Linear interpolation of ``tab[row]`` against ``tab[0]``, clamped at the ends."""
@@ -469,9 +477,11 @@ def elastoplastic_update(stress, rho, e, eps_p, history, failed, D, W, dt,
             dm0 = d[0, 0] - trd / 3.0
             dm1 = d[1, 1] - trd / 3.0
             dm2 = d[2, 2] - trd / 3.0
+            d01 = 0.5 * (d[0, 1] + d[1, 0])
+            d12 = 0.5 * (d[1, 2] + d[2, 1])
+            d02 = 0.5 * (d[0, 2] + d[2, 0])
             epsdot = np.sqrt(2.0 / 3.0 * (dm0 * dm0 + dm1 * dm1 + dm2 * dm2
-                                          + 2.0 * (de[3] * de[3] + de[4] * de[4]
-                                                   + de[5] * de[5]) / (dt * dt)))
+                                          + 2.0 * (d01 * d01 + d12 * d12 + d02 * d02)))
             if use_axes == 1:
                 # Q_new = Rw Q_old, so the rotated stress seen in the new material frame,
                 # Q_new^T (Rw sigma Rw^T) Q_new, is the old stress in the old frame; the

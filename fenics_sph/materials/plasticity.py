@@ -309,11 +309,12 @@ class ElasticPlastic(Material):
         """The surface radius ``R(eps_p, epsdot)``, Pa, for arrays of both."""
         eps_p, strain_rate = np.broadcast_arrays(np.asarray(eps_p, float),
                                                  np.asarray(strain_rate, float))
-        out = np.empty(eps_p.shape)
-        for idx in np.ndindex(eps_p.shape):   # a few values, for plots and tests
-            out[idx] = _rm.flow_stress(self._hard, self.rate.kind, self.rate.params,
-                                       self._tab, float(eps_p[idx]),
-                                       float(strain_rate[idx]))[0]
+        lam = np.array(eps_p, dtype=float).ravel()
+        rate = np.array(strain_rate, dtype=float).ravel()
+        out = np.empty(lam.shape[0])
+        _rm.flow_stresses(self._hard, self.rate.kind, self.rate.params, self._tab, lam, rate,
+                          out)
+        out = out.reshape(eps_p.shape)
         return out
 
     # -- the update -------------------------------------------------------------------------
