@@ -38,7 +38,7 @@ G = 9.81
 RHO0 = 1000.0
 
 
-def dam_break(dx: float, layers: int = 4) -> ParticleBody:
+def dam_break(dx: float, layers: int = 4, skin: float = 0.1) -> ParticleBody:
     """The dam-break particle body (water + wall particles held at rest)."""
     fw, fh, cw, ch = 1.0, 2.0, 4.0, 4.0
     c0 = 10.0 * np.sqrt(2.0 * G * fh)
@@ -56,15 +56,15 @@ def dam_break(dx: float, layers: int = 4) -> ParticleBody:
     x = np.concatenate([water, wall])
     body = ParticleBody(x, volumes=dx * dx, h=1.3 * dx, spacing=dx,
                         material=fm.Fluid(RHO0, eos), gravity=[0.0, -G], alpha=0.1,
-                        beta=0.0, name="dam")
+                        beta=0.0, name="dam", skin=skin)
     body.n_water = water.shape[0]
     body.prescribe_velocity(lambda p: (p[1] < 0.0) | (p[0] < 0.0) | (p[0] > cw), (0.0, 0.0))
     return body
 
 
-def measure(dx: float, steps: int, threads: int, warmup: int = 5) -> dict:
+def measure(dx: float, steps: int, threads: int, warmup: int = 5, skin: float = 0.1) -> dict:
     _numba.set_num_threads(threads)
-    body = dam_break(dx)
+    body = dam_break(dx, skin=skin)
     sim = Simulation([body])
     for _ in range(warmup):
         sim.step()
@@ -90,8 +90,12 @@ def main() -> None:
     ap.add_argument("--threads", type=int, nargs="+", default=[1, 2])
     ap.add_argument("--sizes", type=int, nargs="+", default=[1, 2, 4],
                     help="multiples of N (particle count scales with 1/dx^2)")
+    ap.add_argument("--skin", type=float, default=0.1,
+                    help="Verlet skin (fraction of 2h); 0 rebuilds the list every half step "
+                         "(twice a step), as codes without a Verlet list do")
     args = ap.parse_args()
     print(f"# machine: {platform.processor() or platform.machine()}, {platform.platform()}")
+    print(f"# skin = {args.skin}, steps = {args.steps}, dx(N) = {args.dx}")
     print("# numba threads available:", _numba.num_threads(), "(max",
           __import__("numba").config.NUMBA_NUM_THREADS, ")")
     measure(args.dx * 4, 3, 1, warmup=1)        # compile (cached afterwards)
@@ -100,7 +104,7 @@ def main() -> None:
     for mult in args.sizes:
         dx = args.dx / np.sqrt(mult)
         for thr in args.threads:
-            r = measure(dx, args.steps, thr)
+            r = measure(dx, args.steps, thr, skin=args.skin)
             s = r["shares"]
             print(f"{r['n']:8d} {r['water']:7d} {thr:3d} {r['steps']:5d} {r['time']:7.2f} "
                   f"{r['updates_per_s'] / 1e6:7.3f} {s['neighbours']:5.2f} {s['density']:5.2f} "

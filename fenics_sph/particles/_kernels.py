@@ -449,6 +449,10 @@ def strain_rate(x, v, m, rho, h, offsets, idx, n_owned, dim, kind, hrule, correc
         strain_rate_general(x, v, m, rho, h, offsets, idx, n_owned, dim, kind, hrule,
                             corrected, C, L, drho)
         return
+    n = x.shape[0]
+    V = np.empty(n)                # particle volumes m/rho of every row
+    for j in prange(n):
+        V[j] = m[j] / rho[j]
     for i in prange(n_owned):
         xi0 = x[i, 0]
         xi1 = _comp(x, i, 1, dim)
@@ -476,7 +480,7 @@ def strain_rate(x, v, m, rho, h, offsets, idx, n_owned, dim, kind, hrule, correc
             dv1 = _comp(v, j, 1, dim) - vi1
             dv2 = _comp(v, j, 2, dim) - vi2
             dr -= m[j] * (dv0 * g0 + dv1 * g1 + dv2 * g2)
-            Vj = m[j] / rho[j]
+            Vj = V[j]
             l00 += Vj * dv0 * g0
             l01 += Vj * dv0 * g1
             l02 += Vj * dv0 * g2
