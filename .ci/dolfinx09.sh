@@ -16,7 +16,9 @@
 #   FENICS_SPH_CHROOT          chroot path (default /var/cache/fenics_sph/trixie)
 #   FENICS_SPH_CHROOT_REBUILD  1: delete and rebuild the chroot from scratch
 #   FENICS_SPH_DEBIAN_MIRROR   Debian mirror for debootstrap (default: the host's apt mirror)
-#   FENICS_SPH_TEST_TIMEOUT    seconds for each pytest run (default 1500)
+#   FENICS_SPH_TEST_TIMEOUT    seconds for each whole pytest run (default 720)
+#   FENICS_SPH_TEST_CASE_TIMEOUT  seconds for one test (pytest-timeout; default 300): a rank
+#                              left waiting in a collective fails fast instead of hanging
 #   FENICS_SPH_PYTEST_ARGS     extra arguments for both pytest runs (e.g. "-x -k foo")
 #   FENICS_SPH_SKIP_MPI        1: skip the mpirun run
 # Docs: docs/ci.md
@@ -43,7 +45,8 @@ CHROOT=${CHROOT%/}
 [ -n "$CHROOT" ] && [ "$CHROOT" != / ] || die "refusing chroot path '$CHROOT'"
 case "$CHROOT/" in "$SRC"/*) die "chroot $CHROOT must not be inside the repository $SRC" ;; esac
 STAMP="$CHROOT/.fenics_sph-complete"
-TIMEOUT=${FENICS_SPH_TEST_TIMEOUT:-1500}
+TIMEOUT=${FENICS_SPH_TEST_TIMEOUT:-720}
+CASE_TIMEOUT=${FENICS_SPH_TEST_CASE_TIMEOUT:-300}
 read -r -a EXTRA_ARGS <<< "${FENICS_SPH_PYTEST_ARGS:-}"
 
 # What goes into the chroot. Changing these changes the recipe hash and re-provisions.
@@ -54,7 +57,7 @@ APT_PKGS=(
     libglu1-mesa libgl1 libxcursor1 libxinerama1 libxft2 libxrender1 libxext6 libxfixes3
     libx11-6 libgomp1
 )
-PIP_PKGS=(numba gmsh meshio pytest hypothesis)
+PIP_PKGS=(numba gmsh meshio pytest hypothesis pytest-timeout)
 # Installed by apt; pip must never bring a second copy: pinned to the system versions.
 SYSTEM_PY=(numpy scipy h5py mpi4py petsc4py matplotlib)
 RECIPE="trixie minbase; apt: ${APT_PKGS[*]}; pip: ${PIP_PKGS[*]}; pinned: ${SYSTEM_PY[*]}; v1"
@@ -244,11 +247,11 @@ mount_system
 mkdir -p "$CHROOT/var/tmp/numba-cache"
 run_tests() {  # run_tests NAME CMD...
     local name=$1; shift
-    env -i HOME=/root LANG=C.UTF-8 TERM=dumb MPLBACKEND=Agg OMP_NUM_THREADS=1 \
+    env -i HOME=/root LANG=C.UTF-8 TERM=dumb MPLBACKEND=Agg OMP_NUM_THREADS=1 PY_COLORS=0 \
         PATH=/opt/venv/bin:/usr/local/bin:/usr/bin:/bin \
         PYTHONPATH=/src NUMBA_CACHE_DIR=/var/tmp/numba-cache PYTHONDONTWRITEBYTECODE=1 \
         OMPI_ALLOW_RUN_AS_ROOT=1 OMPI_ALLOW_RUN_AS_ROOT_CONFIRM=1 \
-        OMPI_MCA_btl_vader_single_copy_mechanism=none OMPI_MCA_btl_sm_single_copy_mechanism=none \
+        OMPI_MCA_btl=self,sm OMPI_MCA_btl_sm_single_copy_mechanism=none \
         FENICS_SPH_DOLFINX09_CHROOT=1 \
         timeout --kill-after=30 "$TIMEOUT" "$CHROOT_BIN" "$CHROOT" /bin/sh -c 'cd /src && exec "$@"' sh "$@"
 }
@@ -256,7 +259,7 @@ run_tests() {  # run_tests NAME CMD...
 CHROOT_BIN=$(command -v chroot)
 RC_SERIAL=0; RC_MPI=0
 phase_start "pytest serial (dolfinx 0.9)"
-run_tests serial python -m pytest -q tests "${EXTRA_ARGS[@]}" || RC_SERIAL=$?
+run_tests serial python -m pytest -q --timeout="$CASE_TIMEOUT" tests "${EXTRA_ARGS[@]}" || RC_SERIAL=$?
 phase_end
 if [ $RC_SERIAL = 5 ]; then log "serial run: no tests collected (pytest exit 5)"; fi
 
@@ -264,7 +267,7 @@ if [ "${FENICS_SPH_SKIP_MPI:-0}" = 1 ]; then
     log "FENICS_SPH_SKIP_MPI=1: MPI run skipped"
 else
     phase_start "pytest mpirun -n 2 (dolfinx 0.9)"
-    run_tests mpi mpirun -n 2 --oversubscribe python -m pytest -q -m mpi tests "${EXTRA_ARGS[@]}" || RC_MPI=$?
+    run_tests mpi mpirun -n 2 --oversubscribe python -m pytest -q -m mpi --timeout="$CASE_TIMEOUT" tests "${EXTRA_ARGS[@]}" || RC_MPI=$?
     phase_end
     if [ $RC_MPI = 5 ]; then
         log "MPI run: no mpi-marked tests collected (pytest exit 5): counted as success"

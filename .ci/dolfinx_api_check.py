@@ -10,6 +10,7 @@ check failed. Not part of the test suite: a record of what was verified, and a q
 for a new dolfinx version.
 """
 
+import importlib
 import os
 import sys
 import tempfile
@@ -180,7 +181,7 @@ def _():
         out.append(f"dolfinx.cpp.mesh.h(mesh._cpp_object, tdim, cells) -> {h2.shape}")
     except Exception as e:  # noqa: BLE001
         out.append(f"dolfinx.cpp.mesh.h(mesh._cpp_object, ...) fails: {type(e).__name__}: {e}")
-    if h is None:
+    if h is None and "fails" in out[-1]:
         raise RuntimeError("; ".join(out))
     return "; ".join(out)
 
@@ -232,6 +233,35 @@ def _():
     return "; ".join(out)
 
 
+@check('vertex-rule lumped mass of a P1/Q1 vector space on every cell type')
+def _():
+    out = []
+    for ct in ["triangle", "quadrilateral", "tetrahedron", "hexahedron"]:
+        cell = getattr(dmesh.CellType, ct)
+        if ct in ("triangle", "quadrilateral"):
+            m = dmesh.create_rectangle(comm, [[0.0, 0.0], [2.0, 1.0]], [3, 2], cell_type=cell)
+        else:
+            m = dmesh.create_box(comm, [[0.0, 0.0, 0.0], [2.0, 1.0, 1.0]], [3, 2, 2], cell_type=cell)
+        gd = m.geometry.dim
+        W = fem.functionspace(m, ("Lagrange", 1, (gd,)))
+        w = ufl.TestFunction(W)
+        u = ufl.TrialFunction(W)
+        one = fem.Constant(m, np.ones(gd))
+        dxv = ufl.dx(metadata={"quadrature_rule": "vertex", "quadrature_degree": 1})
+        b = fem.assemble_vector(fem.form(3.0 * ufl.inner(one, w) * dxv))
+        b.scatter_reverse(la.InsertMode.add)
+        nown = W.dofmap.index_map.size_local * gd
+        total = comm.allreduce(b.array[:nown].sum(), op=MPI.SUM) / gd
+        A = fem.assemble_matrix(fem.form(3.0 * ufl.inner(u, w) * dxv))
+        A.scatter_reverse()
+        diag = ""
+        if comm.size == 1:
+            D = A.to_dense()
+            diag = f" diagonal={np.allclose(D, np.diag(np.diag(D)))}"
+        out.append(f"{ct}: total {total:.6f} (exact {3.0 * 2.0:.1f}){diag}")
+    return "; ".join(out)
+
+
 @check('ufl.dx(metadata={"quadrature_degree": 2})')
 def _():
     c = fem.assemble_scalar(fem.form(fem.Constant(mesh, 1.0) * ufl.dx(metadata={"quadrature_degree": 2})))
@@ -244,8 +274,7 @@ def _():
     out = [f"make_quadrature(cell, 2): {pts.shape} pts, sum w {wts.sum():.4f}"]
     out.append(f"QuadratureType members: {[n for n in dir(basix.QuadratureType) if not n.startswith('_')][:6]}")
     out.append(f"default_scalar_type {dolfinx.default_scalar_type}")
-    import dolfinx.fem.petsc  # noqa: F401
-
+    importlib.import_module("dolfinx.fem.petsc")
     out.append("dolfinx.fem.petsc imports")
     from dolfinx.io import gmshio
 
