@@ -13,7 +13,7 @@ cd "$ROOT"
 APT_PKGS="python3-dolfinx python3-petsc4py python3-mpi4py python3-h5py-mpi python3-scipy
 python3-matplotlib python3-venv python3-dev openmpi-bin g++ libglu1-mesa libxcursor1
 libxinerama1 libxft2 libxrender1"
-PIP_PKGS="numba>=0.59 gmsh>=4.11 meshio>=5.3 pytest>=7 hypothesis>=6"
+PIP_PKGS="numba>=0.59 gmsh>=4.11 meshio>=5.3 pytest>=7 pytest-timeout>=2 hypothesis>=6"
 
 missing=""
 for p in $APT_PKGS; do

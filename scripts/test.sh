@@ -7,11 +7,11 @@ cd "$ROOT"
 export CI="${CI:-1}"
 
 echo "== serial suite"
-timeout 1500 "$PY" -m pytest -q -p no:cacheprovider tests "$@"
+timeout 1500 "$PY" -m pytest -q -p no:cacheprovider --timeout=600 tests "$@"
 serial=$?
 
 echo "== MPI tests, mpirun -n 2"
-timeout 1200 mpirun -n 2 --oversubscribe "$PY" -m pytest -q -p no:cacheprovider -m "mpi and not slow" --color=no tests "$@"
+timeout 1200 mpirun -n 2 --oversubscribe "$PY" -m pytest -q -p no:cacheprovider --timeout=600 -m "mpi and not slow" --color=no tests "$@"
 parallel=$?
 [ $parallel -eq 5 ] && { echo "no MPI tests collected"; parallel=0; }
 
