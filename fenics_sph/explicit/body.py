@@ -625,6 +625,47 @@ class ExplicitBody:
         x = self.mesh.geometry.x[self._gdofs[c]].mean(axis=0)
         return f"cell {g0 + c} at {x.tolist()} {what}"
 
+    # -- checkpoint ------------------------------------------------------------------------
+    def get_state(self) -> dict:
+        """Everything the next step depends on, as this rank's local arrays and scalars
+        (for checkpoints: :meth:`set_state` on the same partition continues bitwise)."""
+        d = {"u": self.u.x.array, "v": self.v.x.array, "a": self.a.x.array,
+             "q": self._q, "c": self._c, "length": self._length, "D": self._D, "W": self._W,
+             "v_prev": (self._v_prev if self._v_prev is not None
+                        else np.full(self._n_owned, np.nan))}
+        for k, arr in self.state.arrays().items():
+            d[f"state.{k}"] = arr
+        d = {k: np.array(v, copy=True) for k, v in d.items()}
+        d["scalars"] = {"t": self._t, "step": self._step, "external_work": self.external_work,
+                        "viscous_work": self.viscous_work,
+                        "has_v_prev": self._v_prev is not None}
+        return d
+
+    def set_state(self, d: dict) -> None:
+        """Restore :meth:`get_state` output (same mesh partition); call after
+        ``initialize``."""
+        for name, fn in (("u", self.u), ("v", self.v), ("a", self.a)):
+            if d[name].shape != fn.x.array.shape:
+                raise ValueError(f"state {name!r}: shape {d[name].shape} does not match this "
+                                 f"body's {fn.x.array.shape} (another mesh or partition?)")
+            fn.x.array[:] = d[name]
+        self._q[:] = d["q"]
+        self._c = np.array(d["c"], copy=True)
+        self._length[:] = d["length"]
+        self._D[:] = d["D"]
+        self._W[:] = d["W"]
+        for k in self.state.arrays():
+            getattr(self.state, k)[...] = d[f"state.{k}"]
+        sc = d["scalars"]
+        self._v_prev = np.array(d["v_prev"], copy=True) if sc["has_v_prev"] else None
+        self._t, self._step = float(sc["t"]), int(sc["step"])
+        self.external_work = float(sc["external_work"])
+        self.viscous_work = float(sc["viscous_work"])
+        self._set_geometry(self.u.x.array)
+        g = self.gdim
+        _kernels.assembly_stress(self.state.stress, self._q, g, self._sig_asm)
+        self.sigma_q.x.array.reshape(-1, g * g)[self._qdofs] = self._sig_asm
+
     # -- bookkeeping ------------------------------------------------------------------------
     def energies(self) -> dict[str, float]:
         """Global energies, J (collective) at the last full step t^n.
