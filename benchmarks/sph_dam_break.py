@@ -62,24 +62,33 @@ def dam_break(dx: float, layers: int = 4, skin: float = 0.1) -> ParticleBody:
     return body
 
 
-def measure(dx: float, steps: int, threads: int, warmup: int = 5, skin: float = 0.1) -> dict:
+def measure(dx: float, steps: int, threads: int, warmup: int = 5, skin: float = 0.1,
+            repeat: int = 1) -> dict:
+    """Time ``steps`` steps after ``warmup``; with ``repeat`` > 1 the fastest of that many
+    consecutive blocks of ``steps`` steps is kept (the machine may be shared)."""
     _numba.set_num_threads(threads)
     body = dam_break(dx, skin=skin)
     sim = Simulation([body])
     for _ in range(warmup):
         sim.step()
-    body.timings = dict.fromkeys(body.timings, 0.0)
-    builds0 = body.n_builds
-    t0 = time.perf_counter()
-    for _ in range(steps):
-        sim.step()
-    wall = time.perf_counter() - t0
+    best = None
+    for _ in range(max(1, repeat)):
+        timings = dict.fromkeys(body.timings, 0.0)
+        body.timings = timings
+        builds0 = body.n_builds
+        t0 = time.perf_counter()
+        for _ in range(steps):
+            sim.step()
+        wall_k = time.perf_counter() - t0
+        if best is None or wall_k < best[0]:
+            best = (wall_k, timings, body.n_builds - builds0)
+    wall, body.timings, builds = best
     n = body.n_owned
     shares = {k: v / wall for k, v in body.timings.items()}
     shares["driver"] = 1.0 - sum(shares.values())
     return {"dx": dx, "n": n, "water": body.n_water, "threads": threads, "steps": steps,
             "time": wall, "updates_per_s": n * steps / wall, "shares": shares,
-            "builds": body.n_builds - builds0,
+            "builds": builds,
             "pairs_per_particle": float(np.diff(body.nlist.offsets).mean())}
 
 
@@ -88,6 +97,8 @@ def main() -> None:
     ap.add_argument("--dx", type=float, default=0.01, help="particle spacing of size N, m")
     ap.add_argument("--steps", type=int, default=40, help="timed steps per run")
     ap.add_argument("--threads", type=int, nargs="+", default=[1, 2])
+    ap.add_argument("--repeat", type=int, default=3,
+                    help="keep the fastest of this many consecutive blocks of --steps steps")
     ap.add_argument("--sizes", type=int, nargs="+", default=[1, 2, 4],
                     help="multiples of N (particle count scales with 1/dx^2)")
     ap.add_argument("--skin", type=float, default=0.1,
@@ -95,7 +106,8 @@ def main() -> None:
                          "(twice a step), as codes without a Verlet list do")
     args = ap.parse_args()
     print(f"# machine: {platform.processor() or platform.machine()}, {platform.platform()}")
-    print(f"# skin = {args.skin}, steps = {args.steps}, dx(N) = {args.dx}")
+    print(f"# skin = {args.skin}, steps = {args.steps} (fastest of {args.repeat}), "
+          f"dx(N) = {args.dx}")
     print("# numba threads available:", _numba.num_threads(), "(max",
           __import__("numba").config.NUMBA_NUM_THREADS, ")")
     measure(args.dx * 4, 3, 1, warmup=1)        # compile (cached afterwards)
@@ -104,7 +116,7 @@ def main() -> None:
     for mult in args.sizes:
         dx = args.dx / np.sqrt(mult)
         for thr in args.threads:
-            r = measure(dx, args.steps, thr, skin=args.skin)
+            r = measure(dx, args.steps, thr, skin=args.skin, repeat=args.repeat)
             s = r["shares"]
             print(f"{r['n']:8d} {r['water']:7d} {thr:3d} {r['steps']:5d} {r['time']:7.2f} "
                   f"{r['updates_per_s'] / 1e6:7.3f} {s['neighbours']:5.2f} {s['density']:5.2f} "
