@@ -9,7 +9,8 @@ elastic predictor, return map, energy, wave speed) on ``n`` points for
 
 * elastic steps: small strain increments of alternating sign, no point yields;
 * plastic steps: every point on the surface and loaded further, a return map at every
-  point (Hill48 of thesis Table 7.6, beta = 0.5);
+  point (Hill48 of thesis Table 7.6, beta = 0.5; with its orthotropic elasticity and with
+  isotropic elasticity, which skips two rotations per elastic step);
 
 also the closed-form von Mises radial return for comparison. Prints a table and a JSON
 line. Figures recorded in docs/materials.md.
@@ -72,20 +73,23 @@ def main(argv=None):
     hill = fm.Hill48(
         (72e9, 66e9, 72e9), (0.36, 0.3025, 0.33), 2710.0, 360e6, 667e6, 0.5, R=3.444,
         P=0.612, Q_xy=0.821, shear_moduli=28e9)
+    hill_iso_e = fm.Hill48(72e9, 0.33, 2710.0, 360e6, 667e6, 0.5, R=3.444, P=0.612,
+                           Q_xy=0.821)
     vm = fm.VonMises(210e9, 0.3, 7850.0, 600e6, 1e9, 0.5)
     rows = []
     for nt in args.threads:
         if nt > numba.config.NUMBA_NUM_THREADS:
             continue
         numba.set_num_threads(nt)
-        for name, mat in (("Hill48 mixed", hill), ("von Mises closed form", vm)):
+        for name, mat in (("Hill48 mixed", hill), ("Hill48 mixed, isotropic E", hill_iso_e),
+                          ("von Mises closed form", vm)):
             for plastic in (False, True):
                 best, med = bench(mat, args.n, args.repeat, plastic)
                 rows.append(dict(model=name, step="plastic" if plastic else "elastic",
                                  threads=nt, best_per_s=best, median_per_s=med))
-    print(f"{'model':24s} {'step':8s} {'threads':>7s} {'best M/s':>9s} {'median M/s':>11s}")
+    print(f"{'model':26s} {'step':8s} {'threads':>7s} {'best M/s':>9s} {'median M/s':>11s}")
     for r in rows:
-        print(f"{r['model']:24s} {r['step']:8s} {r['threads']:7d} "
+        print(f"{r['model']:26s} {r['step']:8s} {r['threads']:7d} "
               f"{r['best_per_s'] / 1e6:9.2f} {r['median_per_s'] / 1e6:11.2f}")
     print(json.dumps(dict(n=args.n, repeat=args.repeat, machine=platform.platform(),
                           processor=platform.processor(), numba=numba.__version__,

@@ -23,7 +23,7 @@ materials = st.builds(
     hp=st.floats(0.0, 20e9), beta=st.floats(0.0, 1.0), R=st.floats(0.2, 5.0),
     P=st.floats(0.2, 5.0), Q=st.floats(0.2, 3.0),
     method=st.sampled_from(["return_map", "return_map", "tangent_stiffness"]),
-    angle=st.floats(0.0, np.pi))
+    angle=st.floats(0.0, np.pi), ortho=st.booleans())
 
 
 @settings(max_examples=60, deadline=None)
@@ -32,9 +32,14 @@ materials = st.builds(
 def test_return_map_properties(mat, seed, scale, nsteps):
     """Random strain increments and constants: finite, on/inside the surface, dissipation
     never negative (the plastic dissipation (sigma - alpha) : d eps_p = dlam R >= 0)."""
-    m = fm.Hill48(mat["E"], mat["nu"], RHO, mat["sigma_y"], mat["hp"], mat["beta"],
-                  R=mat["R"], P=mat["P"], Q_xy=mat["Q"], method=mat["method"],
-                  axes=fm.rotation_about("z", mat["angle"]))
+    E_ = mat["E"]
+    elastic = dict(E=E_, nu=mat["nu"])
+    if mat["ortho"]:   # orthotropic elasticity (the predictor in the material frame)
+        elastic = dict(E=(E_, 0.8 * E_, 1.1 * E_), nu=(mat["nu"], 0.8 * mat["nu"], 0.3),
+                       shear_moduli=(E_ / 2.6, E_ / 3.0, E_ / 2.4))
+    m = fm.Hill48(elastic.pop("E"), elastic.pop("nu"), RHO, mat["sigma_y"], mat["hp"],
+                  mat["beta"], R=mat["R"], P=mat["P"], Q_xy=mat["Q"], method=mat["method"],
+                  axes=fm.rotation_about("z", mat["angle"]), **elastic)
     n = 16
     rng = np.random.default_rng(seed)
     s = m.create_state(n)

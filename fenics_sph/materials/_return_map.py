@@ -277,6 +277,12 @@ def return_map_point(xi, an, ash, mn, ms, hard, rate_kind, rate_params, tab, lam
     mu4 = ms[1] * ash[1]
     mu5 = ms[2] * ash[2]
     t0, t1, t2, t3, t4, t5 = xi[0], xi[1], xi[2], xi[3], xi[4], xi[5]
+    # (I + gam M A) leaves the hydrostatic part unchanged (A annihilates it): solve for the
+    # deviatoric part only, which avoids cancellation when the pressure dwarfs R
+    tm = (t0 + t1 + t2) / 3.0
+    t0 -= tm
+    t1 -= tm
+    t2 -= tm
     R0, _, _ = flow_stress(hard, rate_kind, rate_params, tab, lam_n, epsdot)
     lo = 0.0
     hi = np.inf
@@ -289,7 +295,10 @@ def return_map_point(xi, an, ash, mn, ms, hard, rate_kind, rate_params, tab, lam
     y3 = t3
     y4 = t4
     y5 = t5
+    res = np.inf
+    dl_eval = 0.0
     for it in range(max_iter):
+        dl_eval = dlam
         R, Rp, _ = flow_stress(hard, rate_kind, rate_params, tab, lam_n + dlam, epsdot)
         gam = 1.5 * dlam / R
         dgam = 1.5 / R - 1.5 * dlam * Rp / (R * R)
@@ -360,12 +369,14 @@ def return_map_point(xi, an, ash, mn, ms, hard, rate_kind, rate_params, tab, lam
             else:
                 new = 2.0 * lo + (res / R) * 1e-3 + 1e-30
         if abs(new - dlam) <= 1e-15 * abs(dlam) and it > 2:
-            dlam = new
-            status = STATUS_OK if abs(res) <= 1e3 * tol * R else STATUS_NOT_CONVERGED
-            break
+            break      # stagnated at round-off: accepted below if close enough
         dlam = new
-    xi[0], xi[1], xi[2], xi[3], xi[4], xi[5] = x0, x1, x2, y3, y4, y5
-    return dlam, status, R
+    # xi, R and res belong to the last evaluated dlam; accept round-off-limited states
+    # that still satisfy |f| <= 1e-10 R (the contract is f <= 1e-8 R)
+    if status != STATUS_OK and abs(res) <= max(tol, 1e-10) * R:
+        status = STATUS_OK
+    xi[0], xi[1], xi[2], xi[3], xi[4], xi[5] = x0 + tm, x1 + tm, x2 + tm, y3, y4, y5
+    return dl_eval, status, R
 
 
 # ------------------------------------------------------------------------------------------
@@ -397,7 +408,7 @@ def _principal_max(s):
 def elastoplastic_update(stress, rho, e, eps_p, history, failed, D, W, dt,
                          cn, cs, an, ash, hard, method, rate_kind, rate_params, tab,
                          eos_kind, eos_params, rho0, spall_kind, spall_params, wave,
-                         use_axes, plastic, tol, max_iter, c_out, dep_out, status):
+                         use_axes, iso_el, plastic, tol, max_iter, c_out, dep_out, status):
     r"""Stress update of ``n`` points: rotation, elastic predictor, return map, EOS, spall.
 
     Per point, over the step ``dt``:
@@ -431,6 +442,8 @@ def elastoplastic_update(stress, rho, e, eps_p, history, failed, D, W, dt,
         spall_kind, spall_params: spall criterion.
         wave: (3,) [P-wave modulus, max shear modulus, bulk modulus], Pa.
         use_axes: 1 if history[:, 8:17] holds per-point material axes.
+        iso_el: 1 if the elastic stiffness is isotropic (the predictor then runs in the
+            global frame, saving two rotations per elastic step).
         plastic: 0 for a purely elastic (orthotropic) material.
         tol: relative tolerance of the return map. max_iter: its iteration limit.
         c_out: (n,) wave speed, m/s (output).
@@ -443,6 +456,7 @@ def elastoplastic_update(stress, rho, e, eps_p, history, failed, D, W, dt,
     nchunk = (n + CHUNK - 1) // CHUNK
     want_dep = dep_out.shape[0] == n
     beta = hard[K_BETA]
+    fast_iso = 1 if (iso_el == 1 and method == METHOD_RETURN_MAP) else 0
     for ic in prange(nchunk):
         sig = np.empty(6)
         alp = np.empty(6)
@@ -492,12 +506,20 @@ def elastoplastic_update(stress, rho, e, eps_p, history, failed, D, W, dt,
                 for a in range(3):
                     for b in range(3):
                         q[a, b] = rw[a, 0] * qo[0, b] + rw[a, 1] * qo[1, b] + rw[a, 2] * qo[2, b]
-                _rot_in(sig, qo)
-                _rot_in(de, q)
+                if fast_iso == 1:
+                    # isotropic elasticity commutes with rotations: predict in the global
+                    # frame and go to the material frame only for the yield check
+                    _rot_out(sig, rw)
+                    inframe = False
+                else:
+                    _rot_in(sig, qo)
+                    _rot_in(de, q)
+                    inframe = True
             else:
                 _rot_out(sig, rw)
                 if beta < 1.0:
                     _rot_out(alp, rw)
+                inframe = True
             for k in range(3):
                 dee[k] = de[k]
                 dee[k + 3] = 2.0 * de[k + 3]
@@ -512,11 +534,19 @@ def elastoplastic_update(stress, rho, e, eps_p, history, failed, D, W, dt,
                     sig[k] += tmp[k]
                 if plastic == 1:
                     for k in range(6):
-                        xi[k] = sig[k] - alp[k]
+                        xi[k] = sig[k]
+                    if not inframe:
+                        _rot_in(xi, q)
+                    for k in range(6):
+                        xi[k] -= alp[k]
                     lam_n = eps_p[i]
                     R, Rp, ck = flow_stress(hard, rate_kind, rate_params, tab, lam_n, epsdot)
                     qtr = np.sqrt(max(_hill_q2(xi, an, ash), 0.0))
                     if qtr - R > tol * R:
+                        if not inframe:
+                            for k in range(6):
+                                sig[k] = xi[k] + alp[k]
+                            inframe = True
                         if method == METHOD_RETURN_MAP:
                             for k in range(9):
                                 mn[k] = sc * cn[k]
@@ -542,7 +572,7 @@ def elastoplastic_update(stress, rho, e, eps_p, history, failed, D, W, dt,
                                                       cs, sc, R, Rp, ck, work)
                         eps_p[i] = lam_n + dlam
             # back to the global frame
-            if use_axes == 1:
+            if use_axes == 1 and inframe:
                 _rot_out(sig, q)
             if want_dep:
                 if dlam > 0.0:

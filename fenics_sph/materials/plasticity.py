@@ -160,6 +160,12 @@ class ElasticPlastic(Material):
         self.stiffness = C
         self._cn = np.ascontiguousarray(C[:3, :3]).ravel().copy()
         self._cs = np.array([C[3, 3], C[4, 4], C[5, 5]])
+        mu_, lam_ = C[3, 3], C[0, 1]
+        iso = np.zeros((6, 6))
+        iso[:3, :3] = lam_
+        iso[[0, 1, 2], [0, 1, 2]] += 2 * mu_
+        iso[[3, 4, 5], [3, 4, 5]] = mu_
+        self._iso_el = bool(np.allclose(C, iso, rtol=1e-14, atol=0.0))
         self.plastic = hill is not None
         if self.plastic:
             self.hill = {k: float(hill[k]) for k in "FGHLMN"}
@@ -340,7 +346,7 @@ class ElasticPlastic(Material):
             1 if self.method == "tangent_stiffness" else 0, self.rate.kind,
             self.rate.params, self._tab, self._eos_kind, self._eos_params, self.rho0,
             self._spall_kind, self._spall_params, self._wave, int(self.use_axes),
-            int(self.plastic), self.tol, self.max_iter, c, dep, status)
+            int(self._iso_el), int(self.plastic), self.tol, self.max_iter, c, dep, status)
         if status.any():
             bad = np.flatnonzero(status)
             i = int(bad[0])
