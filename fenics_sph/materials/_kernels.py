@@ -60,6 +60,21 @@ def stress_power(s, d):
             + 2.0 * (s[3] * d[0, 1] + s[4] * d[1, 2] + s[5] * d[0, 2]))
 
 
+@njit(cache=True, inline="always")
+def jaumann_rotation_scalar(s0, s1, s2, s3, s4, s5, w01, w12, w02, dt):
+    """The Jaumann rotation ``s + (W s - s W) dt`` of a Voigt stress, on scalars (no
+    allocation); ``w01 = W[0, 1]``, ``w12 = W[1, 2]``, ``w02 = W[0, 2]`` (W skew)."""
+    # (W s - s W)_ab with W = [[0, w01, w02], [-w01, 0, w12], [-w02, -w12, 0]]
+    r00 = 2.0 * (w01 * s3 + w02 * s5)
+    r11 = 2.0 * (-w01 * s3 + w12 * s4)
+    r22 = 2.0 * (-w02 * s5 - w12 * s4)
+    r01 = w01 * (s1 - s0) + w02 * s4 + w12 * s5
+    r12 = -w01 * s5 + w12 * (s2 - s1) - w02 * s3
+    r02 = w01 * s4 + w02 * (s2 - s0) - w12 * s3
+    return (s0 + dt * r00, s1 + dt * r11, s2 + dt * r22, s3 + dt * r01, s4 + dt * r12,
+            s5 + dt * r02)
+
+
 @njit(cache=True, parallel=True)
 def linear_elastic_update(stress, rho, e, D, W, dt, lam, mu):
     """Hypoelastic update with the Jaumann rate, and the energy equation.
@@ -81,20 +96,24 @@ def linear_elastic_update(stress, rho, e, D, W, dt, lam, mu):
     """
     n = stress.shape[0]
     for i in prange(n):
-        old = stress[i].copy()
-        new = np.empty(6)
-        jaumann_rotation(old, W[i], dt, new)
-        d = D[i]
-        tr = d[0, 0] + d[1, 1] + d[2, 2]
-        new[0] += dt * (lam * tr + 2.0 * mu * d[0, 0])
-        new[1] += dt * (lam * tr + 2.0 * mu * d[1, 1])
-        new[2] += dt * (lam * tr + 2.0 * mu * d[2, 2])
-        new[3] += dt * 2.0 * mu * d[0, 1]
-        new[4] += dt * 2.0 * mu * d[1, 2]
-        new[5] += dt * 2.0 * mu * d[0, 2]
-        for k in range(6):
-            stress[i, k] = new[k]
-        e[i] += 0.5 * dt * (stress_power(old, d) + stress_power(new, d)) / rho[i]
+        o0, o1, o2 = stress[i, 0], stress[i, 1], stress[i, 2]
+        o3, o4, o5 = stress[i, 3], stress[i, 4], stress[i, 5]
+        d00, d11, d22 = D[i, 0, 0], D[i, 1, 1], D[i, 2, 2]
+        d01, d12, d02 = D[i, 0, 1], D[i, 1, 2], D[i, 0, 2]
+        n0, n1, n2, n3, n4, n5 = jaumann_rotation_scalar(o0, o1, o2, o3, o4, o5, W[i, 0, 1],
+                                                         W[i, 1, 2], W[i, 0, 2], dt)
+        ltr = lam * (d00 + d11 + d22)
+        n0 += dt * (ltr + 2.0 * mu * d00)
+        n1 += dt * (ltr + 2.0 * mu * d11)
+        n2 += dt * (ltr + 2.0 * mu * d22)
+        n3 += dt * 2.0 * mu * d01
+        n4 += dt * 2.0 * mu * d12
+        n5 += dt * 2.0 * mu * d02
+        stress[i, 0], stress[i, 1], stress[i, 2] = n0, n1, n2
+        stress[i, 3], stress[i, 4], stress[i, 5] = n3, n4, n5
+        power = ((o0 + n0) * d00 + (o1 + n1) * d11 + (o2 + n2) * d22
+                 + 2.0 * ((o3 + n3) * d01 + (o4 + n4) * d12 + (o5 + n5) * d02))
+        e[i] += 0.5 * dt * power / rho[i]
 
 
 @njit(cache=True, parallel=True)

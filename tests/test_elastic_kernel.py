@@ -1,0 +1,37 @@
+"""The linear-elastic Jaumann kernel against a NumPy reference on random states."""
+
+import numpy as np
+
+import fenics_sph as fs
+
+V = [(0, 0), (1, 1), (2, 2), (0, 1), (1, 2), (0, 2)]
+
+
+def _tensor(s):
+    t = np.empty((len(s), 3, 3))
+    for k, (a, b) in enumerate(V):
+        t[:, a, b] = t[:, b, a] = s[:, k]
+    return t
+
+
+def test_linear_elastic_update_matches_numpy():
+    rng = np.random.default_rng(3)
+    n = 200
+    mat = fs.materials.LinearElastic(E=70e9, nu=0.33, rho=2700.0)
+    st = mat.create_state(n)
+    st.stress[:] = 1e8 * rng.standard_normal((n, 6))
+    st.rho[:] = 2700.0 * (1 + 0.01 * rng.standard_normal(n))
+    L = 1e3 * rng.standard_normal((n, 3, 3))
+    D = 0.5 * (L + L.transpose(0, 2, 1))
+    W = 0.5 * (L - L.transpose(0, 2, 1))
+    dt = 1e-7
+    s_old = _tensor(st.stress)
+    e_old = st.e.copy()
+    mat.update(st, D, W, dt)
+    tr = np.trace(D, axis1=1, axis2=2)
+    s_new = (s_old + dt * (W @ s_old - s_old @ W)
+             + dt * (mat.lam * tr[:, None, None] * np.eye(3) + 2 * mat.mu * D))
+    expected = np.stack([s_new[:, a, b] for a, b in V], axis=1)
+    assert np.allclose(st.stress, expected, rtol=1e-13, atol=1e-13 * 1e8)
+    de = 0.5 * dt * np.einsum("nab,nab->n", s_old + s_new, D) / st.rho
+    assert np.allclose(st.e - e_old, de, rtol=1e-12, atol=0)
