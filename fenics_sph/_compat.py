@@ -113,8 +113,9 @@ def quadrature_points(mesh, degree: int):
     if _OLD:
         pts, wts = basix.make_quadrature(cell, degree)
     else:
-        qt = getattr(basix.QuadratureType, "default", None) or getattr(basix.QuadratureType,
-                                                                      "Default")
+        # an IntEnum whose `default` is 0 (falsy): test for the name, not the value
+        qt = (basix.QuadratureType.default if hasattr(basix.QuadratureType, "default")
+              else basix.QuadratureType.Default)
         pts, wts = basix.make_quadrature(cell, degree, rule=qt)
     return np.asarray(pts, dtype=np.float64), np.asarray(wts, dtype=np.float64)
 

@@ -10,7 +10,7 @@ set -euo pipefail
 ROOT="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
 cd "$ROOT"
 
-APT_PKGS="python3-dolfinx python3-petsc4py python3-mpi4py python3-h5py-mpi python3-scipy
+APT_PKGS="python3-dolfinx python3-petsc4py python3-mpi4py python3-h5py-mpi python3-h5py python3-scipy
 python3-matplotlib python3-venv python3-dev openmpi-bin g++ libglu1-mesa libxcursor1
 libxinerama1 libxft2 libxrender1"
 PIP_PKGS="numba>=0.59 gmsh>=4.11 meshio>=5.3 pytest>=7 pytest-timeout>=2 hypothesis>=6"
@@ -27,7 +27,7 @@ if [ -n "$missing" ]; then
   fi
   export DEBIAN_FRONTEND=noninteractive
   apt-get update -qq
-  apt-get install -y -qq --no-install-recommends $missing >/dev/null
+  apt-get install -y -qq $missing >/dev/null
 fi
 
 if [ ! -x .venv/bin/python ]; then
