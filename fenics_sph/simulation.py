@@ -93,6 +93,7 @@ class Simulation:
         self._histories: list = []
         self._hooks: list[tuple[Callable, int]] = []
         self._t_stop: float | None = None
+        self.restarted_from: str | None = None   # the checkpoint a restart read
 
     # -- set-up -----------------------------------------------------------------------
     def output(self, writer) -> None:
@@ -235,6 +236,43 @@ class Simulation:
             except Exception:  # noqa: BLE001 - never mask the original error
                 log.exception("writing the last good output failed")
         self.close()
+
+    # -- checkpoints ------------------------------------------------------------------
+    @property
+    def t_end(self) -> float | None:
+        """The end time of the :meth:`run` in progress (``None`` outside a run)."""
+        return self._t_stop
+
+    def get_state(self) -> dict:
+        """The driver's own state: ``t``, ``step_count``, ``dt`` and ``dt_history`` (for
+        checkpoints; the bodies and outputs keep theirs)."""
+        return {"t": self.t, "step_count": self.step_count, "dt": self.dt,
+                "dt_history": list(self.dt_history)}
+
+    def set_state(self, d: dict) -> None:
+        """Restore :meth:`get_state` output."""
+        self.t = float(d["t"])
+        self.step_count = int(d["step_count"])
+        self.dt = float(d["dt"])
+        self.dt_history = [float(x) for x in d["dt_history"]]
+
+    def checkpoint(self, path) -> None:
+        """Write the full state (every body, the time, step, time-step history and output
+        counters) to the HDF5 file ``path``, atomically (collective); see
+        :mod:`fenics_sph.io.checkpoint`."""
+        from fenics_sph.io.checkpoint import write_checkpoint
+
+        self.initialize()
+        write_checkpoint(self, path)
+
+    def restart(self, path) -> "Simulation":
+        """Continue from the checkpoint ``path`` (collective): set the simulation up as for
+        the run that wrote it (same bodies, options, outputs), call this, then
+        :meth:`run`. Needs the same number of MPI ranks (a ValueError otherwise)."""
+        from fenics_sph.io.checkpoint import restart
+
+        restart(self, path)
+        return self
 
     # -- bookkeeping --------------------------------------------------------------------
     def energies(self) -> dict[str, float]:
