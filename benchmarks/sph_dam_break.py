@@ -24,6 +24,7 @@ This is a measurement, not a test.
 from __future__ import annotations
 
 import argparse
+import os
 import platform
 import time
 
@@ -105,7 +106,8 @@ def main() -> None:
                     help="Verlet skin (fraction of 2h); 0 rebuilds the list every half step "
                          "(twice a step), as codes without a Verlet list do")
     args = ap.parse_args()
-    print(f"# machine: {platform.processor() or platform.machine()}, {platform.platform()}")
+    print(f"# machine: {platform.processor() or platform.machine()}, {platform.platform()}, "
+          f"{os.cpu_count()} cores, load average {os.getloadavg()[0]:.1f} at the start")
     print(f"# skin = {args.skin}, steps = {args.steps} (fastest of {args.repeat}), "
           f"dx(N) = {args.dx}")
     print("# numba threads available:", _numba.num_threads(), "(max",
@@ -121,7 +123,7 @@ def main() -> None:
             print(f"{r['n']:8d} {r['water']:7d} {thr:3d} {r['steps']:5d} {r['time']:7.2f} "
                   f"{r['updates_per_s'] / 1e6:7.3f} {s['neighbours']:5.2f} {s['density']:5.2f} "
                   f"{s['forces']:5.2f} {s['integration']:5.2f} {s['driver']:5.2f} "
-                  f"{r['builds']:6d}", flush=True)
+                  f"{r['builds']:6d}  load {os.getloadavg()[0]:.1f}", flush=True)
 
 
 if __name__ == "__main__":
