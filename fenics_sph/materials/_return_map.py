@@ -140,8 +140,13 @@ def _rot_in(s, q):
 
 @njit(cache=True, inline="always")
 def _hill_q2(v, an, ash):
-    """``3/2 v^T A v`` of a Voigt vector (the squared Hill equivalent stress)."""
-    x0, x1, x2 = v[0], v[1], v[2]
+    """``3/2 v^T A v`` of a Voigt vector (the squared Hill equivalent stress).
+
+    The mean normal stress is removed first (A annihilates it): ``v^T A v`` of a stress
+    dominated by its pressure would otherwise lose the deviatoric part to round-off.
+    """
+    vm = (v[0] + v[1] + v[2]) / 3.0
+    x0, x1, x2 = v[0] - vm, v[1] - vm, v[2] - vm
     qn = (x0 * (an[0] * x0 + an[1] * x1 + an[2] * x2)
           + x1 * (an[3] * x0 + an[4] * x1 + an[5] * x2)
           + x2 * (an[6] * x0 + an[7] * x1 + an[8] * x2))
@@ -371,11 +376,19 @@ def return_map_point(xi, an, ash, mn, ms, hard, rate_kind, rate_params, tab, lam
         if abs(new - dlam) <= 1e-15 * abs(dlam) and it > 2:
             break      # stagnated at round-off: accepted below if close enough
         dlam = new
-    # xi, R and res belong to the last evaluated dlam; accept round-off-limited states
-    # that still satisfy |f| <= 1e-10 R (the contract is f <= 1e-8 R)
-    if status != STATUS_OK and abs(res) <= max(tol, 1e-10) * R:
+    # xi, R and res belong to the last evaluated dlam. Far beyond the surface (trial
+    # sigma_eq ~ 1e4 R) the 3x3 solve limits the accuracy to ~1e-10 R: accept a stagnated
+    # iteration with |f| <= 1e-9 R, then scale the deviator radially onto the surface
+    # (a change of order |f|, which puts f at round-off)
+    if status != STATUS_OK and abs(res) <= max(tol, 1e-9) * R:
         status = STATUS_OK
-    xi[0], xi[1], xi[2], xi[3], xi[4], xi[5] = x0 + tm, x1 + tm, x2 + tm, y3, y4, y5
+    fac = R / (res + R) if status == STATUS_OK else 1.0
+    xi[0] = fac * x0 + tm
+    xi[1] = fac * x1 + tm
+    xi[2] = fac * x2 + tm
+    xi[3] = fac * y3
+    xi[4] = fac * y4
+    xi[5] = fac * y5
     return dl_eval, status, R
 
 
