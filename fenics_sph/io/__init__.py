@@ -1,5 +1,34 @@
-"""Output: XDMF files of the bodies (more writers, probes and checkpoints: issue 6)."""
+"""Output: XDMF of FE and particle bodies, time-history probes, SAE J211 CFC filters,
+plots, checkpoints and restarts, progress display (issue 6)."""
 
-from fenics_sph.io.xdmf import XDMF
+from fenics_sph.io.cfc import (CFC_CLASSES, cfc_coefficients, cfc_filter, cfc_gain,
+                               resample_uniform)
+from fenics_sph.io.checkpoint import (CHECKPOINT_VERSION, Checkpoint, read_checkpoint,
+                                      restart, write_checkpoint)
+from fenics_sph.io.particles import PARTICLE_FIELDS, ParticleSeries, particle_fields
+from fenics_sph.io.plot import plot_histories
+from fenics_sph.io.probe import QUANTITIES, Probe
+from fenics_sph.io.progress import Progress
+from fenics_sph.io.xdmf import FE_FIELDS, XDMF
 
-__all__ = ["XDMF"]
+__all__ = [
+    "CFC_CLASSES",
+    "CHECKPOINT_VERSION",
+    "Checkpoint",
+    "FE_FIELDS",
+    "PARTICLE_FIELDS",
+    "ParticleSeries",
+    "Probe",
+    "Progress",
+    "QUANTITIES",
+    "XDMF",
+    "cfc_coefficients",
+    "cfc_filter",
+    "cfc_gain",
+    "particle_fields",
+    "plot_histories",
+    "read_checkpoint",
+    "resample_uniform",
+    "restart",
+    "write_checkpoint",
+]

@@ -1,15 +1,25 @@
-"""XDMF output of FE bodies through dolfinx (ParaView opens it).
+"""XDMF output of every body of a simulation (ParaView opens it).
 
-Each FE body is written to ``{path}_{body}.xdmf`` (+ ``.h5``): the mesh in its reference
-configuration once, then at every output time the P1 fields ``displacement``,
-``velocity``, ``acceleration`` and the cell (DG0) fields ``stress`` (3x3 tensor, Pa),
-``pressure`` (Pa) and ``plastic_strain``. In ParaView apply "Warp By Vector" with the
-displacement to see the current configuration.
+Each FE body is written through dolfinx to ``{path}_{body}.xdmf`` (+ ``.h5``): the mesh in
+its reference configuration once, then at every output time the P1 fields
+``displacement`` (m), ``velocity`` (m/s), ``acceleration`` (m/s^2) and the cell (DG0)
+fields ``stress`` (3x3 tensor, Pa), ``pressure`` (Pa), ``plastic_strain`` and ``eroded``
+(the fraction of the cell's quadrature points that failed, 0..1). In ParaView apply "Warp
+By Vector" with the displacement to see the current configuration.
+
+Each particle body is written with h5py to ``{path}_{body}.xdmf`` (+ ``.h5``) as polyvertex
+data (see :mod:`fenics_sph.io.particles` for the fields).
+
+``{path}.xdmf`` is a collection of all bodies: one temporal collection whose every step is
+a spatial collection of the bodies' grids at that time, so ParaView loads mesh and
+particles together as one multiblock dataset.
 """
 
 from __future__ import annotations
 
+import logging
 import os
+import xml.etree.ElementTree as ET
 from pathlib import Path
 
 import numpy as np
@@ -18,63 +28,84 @@ import dolfinx.fem as fem
 import dolfinx.io
 
 from fenics_sph import _compat
+from fenics_sph.io._h5 import check_writable
+from fenics_sph.io.particles import ParticleSeries
 
-__all__ = ["XDMF"]
+__all__ = ["XDMF", "FE_FIELDS"]
+
+log = logging.getLogger("fenics_sph.io")
+
+FE_FIELDS = ("displacement", "velocity", "acceleration", "stress", "pressure",
+             "plastic_strain", "eroded")
 
 
 class XDMF:
-    """Writes every FE body of a simulation to XDMF at a set interval.
+    """Writes every body of a simulation to XDMF at a set interval.
 
     Args:
-        path: the output path prefix (a folder is created if needed); ``.xdmf`` files are
-            named ``{path}_{body}.xdmf``.
+        path: the output path prefix (a folder is created if needed); files are named
+            ``{path}_{body}.xdmf`` (+ ``.h5``), the collection of all bodies
+            ``{path}.xdmf``. Checked writable when the run starts (a ValueError before the
+            first step).
         every: output interval, s (> 0); ``None`` writes after every step.
+        collection: write the collection file ``{path}.xdmf`` (default True).
+
+    Attributes:
+        count: the number of output times written; times: those times, s.
     """
 
-    def __init__(self, path: str | os.PathLike, every: float | None = None):
+    def __init__(self, path: str | os.PathLike, every: float | None = None, *,
+                 collection: bool = True):
         if every is not None and not float(every) > 0.0:
             raise ValueError(f"every={every!r}: the output interval must be > 0 s")
         self.path = Path(path)
         self.every = None if every is None else float(every)
+        self.collection = bool(collection)
         self._files: dict[str, tuple] = {}
+        self._particles: dict[str, ParticleSeries] = {}
         self._next = 0.0
         self._last_t = None
         self.count = 0
+        self.times: list[float] = []
+        self._restored_steps: dict[str, list] | None = None
+        self._comm = None
 
     def open(self, sim) -> None:
-        """Create the folder and open one file per FE body (collective); raises a ValueError
-        before the run if the path cannot be written."""
-        parent = self.path.parent
+        """Create the folder and open one file per body (collective); raises a ValueError
+        before the run if the path cannot be written. After a restart the files are
+        appended to."""
         comm = sim.comm
-        err = None
-        if comm.rank == 0:
-            try:
-                parent.mkdir(parents=True, exist_ok=True)
-                probe = parent / f".{self.path.name}.write-test"
-                probe.write_text("")
-                probe.unlink()
-            except OSError as e:
-                err = str(e)
-        err = comm.bcast(err, root=0)
-        if err is not None:
-            raise ValueError(f"path={str(self.path)!r}: cannot write there ({err})")
-        for body in sim.bodies:
+        self._comm = comm
+        check_writable(self.path, comm, "path")
+        restart = self._restored_steps is not None
+        for ib, body in enumerate(sim.bodies):
             if not hasattr(body, "V") or not hasattr(body, "stress_cells"):
-                continue  # particle bodies have their own writer
-            f = dolfinx.io.XDMFFile(body.comm, str(self.path) + f"_{body.name}.xdmf", "w")
+                ps = ParticleSeries(body, ib, self.path, comm)
+                if restart:
+                    ps.steps = [tuple(x) for x in self._restored_steps.get(body.name, [])]
+                ps.create(append=restart and ps.h5.exists())
+                self._particles[body.name] = ps
+                continue
+            fname = str(self.path) + f"_{body.name}.xdmf"
+            exists = comm.bcast(os.path.exists(fname) if comm.rank == 0 else None, root=0)
             mesh = body.mesh
-            # the reference configuration
-            x_now = mesh.geometry.x.copy()
-            mesh.geometry.x[:] = body._X0
-            f.write_mesh(mesh)
-            mesh.geometry.x[:] = x_now
+            if restart and exists:
+                f = dolfinx.io.XDMFFile(body.comm, fname, "a")
+            else:
+                f = dolfinx.io.XDMFFile(body.comm, fname, "w")
+                # the reference configuration
+                x_now = mesh.geometry.x.copy()
+                mesh.geometry.x[:] = body._X0
+                f.write_mesh(mesh)
+                mesh.geometry.x[:] = x_now
             S = _compat.tensor_space(mesh, "DG", 0, (3, 3))
             P = _compat.scalar_space(mesh, "DG", 0)
             stress = fem.Function(S, name="stress")
             pressure = fem.Function(P, name="pressure")
             eps_p = fem.Function(P, name="plastic_strain")
+            eroded = fem.Function(P, name="eroded")
             cells = _compat.dofmap_list(P)[: body.num_cells, 0]
-            self._files[body.name] = (body, f, stress, pressure, eps_p, cells)
+            self._files[body.name] = (body, f, stress, pressure, eps_p, eroded, cells)
 
     def maybe_write(self, sim) -> None:
         if self.every is None or sim.t >= self._next * (1.0 - 1e-12):
@@ -84,21 +115,93 @@ class XDMF:
                     self._next += self.every
 
     def write(self, sim) -> None:
-        """Write every FE body at the current time (collective)."""
+        """Write every body at the current time (collective)."""
         t = float(sim.t)
-        for body, f, stress, pressure, eps_p, cells in self._files.values():
+        for body, f, stress, pressure, eps_p, eroded, cells in self._files.values():
             s = body.stress_cells()
             full = stress.x.array.reshape(-1, 9)
             full[cells] = s[:, [0, 3, 5, 3, 1, 4, 5, 4, 2]]
             pressure.x.array[cells] = -s[:, :3].sum(axis=1) / 3.0
             ep = body.state.eps_p.reshape(body.num_cells, body.nqp).mean(axis=1)
             eps_p.x.array[cells] = ep
-            for fn in (stress, pressure, eps_p):
+            fl = np.asarray(body.state.failed, dtype=float)
+            eroded.x.array[cells] = fl.reshape(body.num_cells, body.nqp).mean(axis=1)
+            for fn in (stress, pressure, eps_p, eroded):
                 fn.x.scatter_forward()
-            for fn in (body.u, body.v, body.a, stress, pressure, eps_p):
+            for fn in (body.u, body.v, body.a, stress, pressure, eps_p, eroded):
                 f.write_function(fn, t)
+        for ps in self._particles.values():
+            ps.write(t)
         self._last_t = t
         self.count += 1
+        self.times.append(t)
+        if self.collection:
+            self._write_collection(sim.comm)
+
+    # -- the collection of all bodies ------------------------------------------------------
+    def _write_collection(self, comm) -> None:
+        if comm.rank == 0:
+            try:
+                self._collection_xml()
+            except Exception:  # noqa: BLE001 - the per-body files stay good
+                log.exception("writing the collection file %s.xdmf failed", self.path)
+        comm.barrier()
+
+    def _fe_grids(self, name: str):
+        """(topology, geometry, {time string: [Attribute elements]}) of a dolfinx file."""
+        fname = str(self.path) + f"_{name}.xdmf"
+        root = ET.parse(fname).getroot()
+        dom = root.find("Domain")
+        mesh = next(g for g in dom.findall("Grid") if g.get("GridType") == "Uniform")
+        topo, geom = mesh.find("Topology"), mesh.find("Geometry")
+        by_time: dict[str, list] = {}
+        for coll in dom.findall("Grid"):
+            if coll.get("GridType") != "Collection":
+                continue
+            for g in coll.findall("Grid"):
+                tv = g.find("Time").get("Value")
+                by_time.setdefault(tv, []).extend(g.findall("Attribute"))
+        return topo, geom, by_time
+
+    def _collection_xml(self) -> None:
+        fe = {name: self._fe_grids(name) for name in self._files}
+        steps = []
+        for name, (topo, geom, by_time) in fe.items():
+            steps.append(sorted(by_time, key=float))
+        xd = ET.Element("Xdmf", {"Version": "3.0"})
+        dom = ET.SubElement(xd, "Domain")
+        top = ET.SubElement(dom, "Grid", {"Name": self.path.name, "GridType": "Collection",
+                                          "CollectionType": "Temporal"})
+        n = self.count
+        for k in range(n):
+            t = self.times[k] if k < len(self.times) else None
+            sp = ET.SubElement(top, "Grid", {"Name": f"step_{k}", "GridType": "Collection",
+                                             "CollectionType": "Spatial"})
+            tval = None
+            for (name, (topo, geom, by_time)), keys in zip(fe.items(), steps):
+                if k >= len(keys):
+                    continue
+                tval = keys[k]
+                g = ET.SubElement(sp, "Grid", {"Name": name, "GridType": "Uniform"})
+                g.append(topo)
+                g.append(geom)
+                ET.SubElement(g, "Time", {"Value": tval})
+                for a in by_time[keys[k]]:
+                    g.append(a)
+            for ps in self._particles.values():
+                if k >= len(ps.steps):
+                    continue
+                tp, N = ps.steps[k]
+                tval = tval or repr(tp)
+                lines = ps.grid_xml(k, tp, N, ps.h5.name)
+                sp.append(ET.fromstring("\n".join(lines)))
+            if tval is None and t is not None:
+                tval = repr(t)
+            sp.insert(0, ET.Element("Time", {"Value": tval or "0"}))
+        out = Path(str(self.path) + ".xdmf")
+        tmp = out.with_name(out.name + ".tmp")
+        ET.ElementTree(xd).write(tmp, xml_declaration=True, encoding="utf-8")
+        os.replace(tmp, out)
 
     def write_final(self, sim) -> None:
         """On a failed run the outputs already written stay as they are (nothing is
@@ -108,3 +211,17 @@ class XDMF:
         for _, f, *_ in self._files.values():
             f.close()
         self._files.clear()
+        self._particles.clear()
+
+    # -- checkpoints -------------------------------------------------------------------------
+    def get_state(self) -> dict:
+        steps = {name: [list(x) for x in ps.steps] for name, ps in self._particles.items()}
+        return {"times": np.asarray(self.times, dtype=float),
+                "scalars": {"count": self.count, "next": self._next, "particle_steps": steps}}
+
+    def set_state(self, d: dict) -> None:
+        """Restore the counters (before ``open``: the files are then appended to)."""
+        sc = d["scalars"]
+        self.count, self._next = int(sc["count"]), float(sc["next"])
+        self.times = [float(x) for x in np.atleast_1d(d["times"])]
+        self._restored_steps = dict(sc["particle_steps"])
