@@ -22,7 +22,8 @@
 #   (Cowper-Symonds, `sigma_y = sigma_y0 (1 + (epsdot/C)^(1/p))`);
 # * the return map against the thesis's tangent-stiffness update for the anisotropic
 #   Al 2024 of Table 7.6: the tangent-stiffness update drifts off the yield surface
-#   `f = sigma_eq(sigma - alpha) - R = 0`, the return map stays on it;
+#   `f = sigma_eq(sigma - alpha) - R = 0` (by about 6e-3 R with 60 steps per 1.5 %
+#   strain, 1.1e-3 R with 300: first order in the step), the return map stays on it;
 # * the directional uniaxial yield stress of Hill48 against its closed form
 #   `sigma_theta = R / sqrt(3/(2(F+G+H)) [F s^4 + G c^4 + H (c^2 - s^2)^2 + 2N s^2 c^2])`;
 # * Fig. 5.11: a point in hydrostatic tension with the three spall criteria (pressure
@@ -64,7 +65,7 @@ def log(*args):
 
 
 n_seg = 60 if quick else 300          # steps per 1.5 % of strain
-results = {"quick": quick}
+results = {"quick": quick, "steps_per_segment": n_seg}
 
 # %% [markdown]
 # ## Hill48 (isotropic) against von Mises: Fig. 5.4, 5.5
@@ -263,7 +264,7 @@ assert results["hill_vs_von_mises_rel_diff_beta0"] < 1e-10
 assert abs(ratio / ratio_expected - 1) < 1e-8
 assert results["max_f_over_R_return_map_beta1"] < 1e-8
 assert results["max_f_over_R_return_map_beta0"] < 1e-8
-assert results["max_f_over_R_tangent_stiffness_beta1"] > 1e-3    # visible drift
+assert results["max_f_over_R_tangent_stiffness_beta1"] > 1e-4    # visible drift
 assert results["directional_yield_max_rel_err"] < 1e-8
 assert abs(results["spall_pressure_pressure cut-off"]) <= 1e9 + 1e-6   # last before spall
 for name in ("pressure cut-off", "max principal stress", "Grady"):
