@@ -242,8 +242,8 @@ if rank == 0:
     fig.savefig(outdir / "directional_yield.png", dpi=120)
 
     fig, ax = plt.subplots(figsize=(6, 4))
-    for name, r in spall.items():
-        ax.plot(3 * r.strain[:, 0], -r.pressure / 1e9, label=name)
+    for (name, r), style in zip(spall.items(), ("-", "--", ":", "-.")):
+        ax.plot(3 * r.strain[:, 0], -r.pressure / 1e9, style, lw=2, label=name)
     ax.set(xlabel="volumetric strain", ylabel="-p [GPa] (hydrostatic tension)",
            title="Fig. 5.11: spall, Al 7010-T6 + Mie-Gruneisen")
     ax.legend()
