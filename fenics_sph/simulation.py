@@ -277,7 +277,7 @@ class Simulation:
     # -- bookkeeping --------------------------------------------------------------------
     def energies(self) -> dict[str, float]:
         """Global energies, J: per body and summed (``total = kinetic + internal +
-        contact - external_work``; it stays constant for a conservative system)."""
+        contact energy + contact dissipation - external_work``; it stays constant)."""
         out: dict[str, float] = {}
         tot: dict[str, float] = {}
         for b in self.bodies:
@@ -291,5 +291,6 @@ class Simulation:
                 tot[f"contact_{k}"] = tot.get(f"contact_{k}", 0.0) + v
         out.update(tot)
         out["total"] = (tot.get("kinetic", 0.0) + tot.get("internal", 0.0)
-                        + tot.get("contact_energy", 0.0) - tot.get("external_work", 0.0))
+                        + tot.get("contact_energy", 0.0) + tot.get("contact_dissipated", 0.0)
+                        - tot.get("external_work", 0.0))
         return out

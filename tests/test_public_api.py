@@ -5,7 +5,7 @@ import importlib
 import pytest
 
 MODULES = ["fenics_sph", "fenics_sph.explicit", "fenics_sph.materials", "fenics_sph.io",
-           "fenics_sph.particles"]
+           "fenics_sph.particles", "fenics_sph.coupling"]
 
 
 @pytest.mark.parametrize("name", MODULES)
