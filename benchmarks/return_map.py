@@ -85,15 +85,15 @@ def main(argv=None):
                           ("von Mises closed form", vm)):
             for plastic in (False, True):
                 best, med = bench(mat, args.n, args.repeat, plastic)
-                rows.append(dict(model=name, step="plastic" if plastic else "elastic",
-                                 threads=nt, best_per_s=best, median_per_s=med))
+                rows.append({"model": name, "step": "plastic" if plastic else "elastic",
+                                 "threads": nt, "best_per_s": best, "median_per_s": med})
     print(f"{'model':26s} {'step':8s} {'threads':>7s} {'best M/s':>9s} {'median M/s':>11s}")
     for r in rows:
         print(f"{r['model']:26s} {r['step']:8s} {r['threads']:7d} "
               f"{r['best_per_s'] / 1e6:9.2f} {r['median_per_s'] / 1e6:11.2f}")
-    print(json.dumps(dict(n=args.n, repeat=args.repeat, machine=platform.platform(),
-                          processor=platform.processor(), numba=numba.__version__,
-                          rows=rows)))
+    print(json.dumps({"n": args.n, "repeat": args.repeat, "machine": platform.platform(),
+                          "processor": platform.processor(), "numba": numba.__version__,
+                          "rows": rows}))
 
 
 if __name__ == "__main__":

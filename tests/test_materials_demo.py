@@ -12,7 +12,7 @@ DEMO = Path(__file__).resolve().parents[1] / "demos" / "material_driver.py"
 def test_material_driver_demo_quick():
     env = dict(os.environ, CI="1")
     proc = subprocess.run([sys.executable, str(DEMO), "--quick"], capture_output=True,
-                          text=True, env=env, timeout=600)
+                          text=True, env=env, timeout=600, check=False)
     assert proc.returncode == 0, proc.stdout + proc.stderr
     assert "all checks passed" in proc.stdout
     out = DEMO.parent / "out" / "material_driver"

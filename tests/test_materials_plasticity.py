@@ -6,7 +6,7 @@ import pytest
 import fenics_sph.materials as fm
 
 E, NU, RHO, SY, EP = 210e9, 0.3, 7850.0, 600e6, 1e9   # thesis Table 5.2
-ISO = dict(F=0.5, G=0.5, H=0.5, L=1.5, M=1.5, N=1.5)
+ISO = {"F": 0.5, "G": 0.5, "H": 0.5, "L": 1.5, "M": 1.5, "N": 1.5}
 AL2024 = fm.hill_from_lankford(3.444, 0.612, 0.821)    # thesis Table 7.6 (see presets)
 
 

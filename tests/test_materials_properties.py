@@ -6,8 +6,8 @@ import pytest
 import fenics_sph.materials as fm
 
 hypothesis = pytest.importorskip("hypothesis")
-from hypothesis import given, settings  # noqa: E402
-from hypothesis import strategies as st  # noqa: E402
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 E, NU, RHO, SY, EP = 210e9, 0.3, 7850.0, 600e6, 1e9
 
@@ -33,10 +33,10 @@ def test_return_map_properties(mat, seed, scale, nsteps):
     """Random strain increments and constants: finite, on/inside the surface, dissipation
     never negative (the plastic dissipation (sigma - alpha) : d eps_p = dlam R >= 0)."""
     E_ = mat["E"]
-    elastic = dict(E=E_, nu=mat["nu"])
+    elastic = {"E": E_, "nu": mat["nu"]}
     if mat["ortho"]:   # orthotropic elasticity (the predictor in the material frame)
-        elastic = dict(E=(E_, 0.8 * E_, 1.1 * E_), nu=(mat["nu"], 0.8 * mat["nu"], 0.3),
-                       shear_moduli=(E_ / 2.6, E_ / 3.0, E_ / 2.4))
+        elastic = {"E": (E_, 0.8 * E_, 1.1 * E_), "nu": (mat["nu"], 0.8 * mat["nu"], 0.3),
+                       "shear_moduli": (E_ / 2.6, E_ / 3.0, E_ / 2.4)}
     m = fm.Hill48(elastic.pop("E"), elastic.pop("nu"), RHO, mat["sigma_y"], mat["hp"],
                   mat["beta"], R=mat["R"], P=mat["P"], Q_xy=mat["Q"], method=mat["method"],
                   axes=fm.rotation_about("z", mat["angle"]), **elastic)
@@ -86,13 +86,13 @@ def test_return_map_failure_raises_with_index():
 # -- bad input ----------------------------------------------------------------------------
 
 @pytest.mark.parametrize("kwargs,match", [
-    (dict(F=0.5, G=0.5, H=0.5, L=1.5, M=1.5, N=-1.0), "positive-definite"),
-    (dict(F=-1.0, G=-1.0, H=0.5, L=1.5, M=1.5, N=1.5), "positive-definite"),
-    (dict(F=0.5, G=0.5, H=0.5), "all six"),
-    (dict(R=-1.0, P=1.0), "Lankford"),
-    (dict(R=1.0, P=0.0), "Lankford"),
-    (dict(R=1.0, P=1.0, Q_xy=0.0), "Q_xy"),
-    (dict(R=1.0), "R and P"),
+    ({"F": 0.5, "G": 0.5, "H": 0.5, "L": 1.5, "M": 1.5, "N": -1.0}, "positive-definite"),
+    ({"F": -1.0, "G": -1.0, "H": 0.5, "L": 1.5, "M": 1.5, "N": 1.5}, "positive-definite"),
+    ({"F": 0.5, "G": 0.5, "H": 0.5}, "all six"),
+    ({"R": -1.0, "P": 1.0}, "Lankford"),
+    ({"R": 1.0, "P": 0.0}, "Lankford"),
+    ({"R": 1.0, "P": 1.0, "Q_xy": 0.0}, "Q_xy"),
+    ({"R": 1.0}, "R and P"),
 ])
 def test_bad_hill_coefficients(kwargs, match):
     with pytest.raises(ValueError, match=match):

@@ -3,26 +3,40 @@
 This subpackage imports nothing else of fenics_sph: arrays in, arrays out.
 """
 
+from fenics_sph.materials import presets
 from fenics_sph.materials.base import Material, MaterialState
+from fenics_sph.materials.driver import (
+    DriverResult,
+    cyclic_strain_history,
+    driver,
+    hydrostatic_strain_history,
+)
 from fenics_sph.materials.elastic import LinearElastic
 from fenics_sph.materials.eos import EOS, IdealGas, LinearPolynomial, MieGruneisen, Murnaghan
 from fenics_sph.materials.fluid import Fluid
-from fenics_sph.materials.driver import (DriverResult, cyclic_strain_history, driver,
-                                         hydrostatic_strain_history)
-from fenics_sph.materials.orthotropic import (axes_from_vectors, orthotropic_stiffness,
-                                              rotation_about)
-from fenics_sph.materials.plasticity import (ElasticPlastic, Hill48, OrthotropicElastic,
-                                             ReturnMapError, VonMises, hill_directional_yield,
-                                             hill_from_lankford, hill_matrix)
-from fenics_sph.materials import presets
+from fenics_sph.materials.orthotropic import (
+    axes_from_vectors,
+    orthotropic_stiffness,
+    rotation_about,
+)
+from fenics_sph.materials.plasticity import (
+    ElasticPlastic,
+    Hill48,
+    OrthotropicElastic,
+    ReturnMapError,
+    VonMises,
+    hill_directional_yield,
+    hill_from_lankford,
+    hill_matrix,
+)
 from fenics_sph.materials.presets import preset
 from fenics_sph.materials.rate import CowperSymonds, JohnsonCook, RateLaw, TabulatedRate
 from fenics_sph.materials.spall import Grady, MaxPrincipalStress, PressureCutoff, SpallCriterion
 
 __all__ = [
+    "EOS",
     "CowperSymonds",
     "DriverResult",
-    "EOS",
     "ElasticPlastic",
     "Fluid",
     "Grady",

@@ -23,8 +23,13 @@ import numpy as np
 
 from fenics_sph.materials.base import Material, MaterialState
 
-__all__ = ["driver", "DriverResult", "cyclic_strain_history", "hydrostatic_strain_history",
-           "copy_state"]
+__all__ = [
+    "DriverResult",
+    "copy_state",
+    "cyclic_strain_history",
+    "driver",
+    "hydrostatic_strain_history",
+]
 
 _PAIRS = [(0, 0), (1, 1), (2, 2), (0, 1), (1, 2), (0, 2)]
 
@@ -161,10 +166,10 @@ def driver(material: Material, strain_history, dt, *, stress_free=None, spin=Non
 
     st = copy_state(state) if state is not None else material.create_state(1)
     nh = st.history.shape[1]
-    out = dict(stress=np.zeros((m + 1, 6)), eps_p=np.zeros(m + 1), e=np.zeros(m + 1),
-               rho=np.zeros(m + 1), failed=np.zeros(m + 1, dtype=np.uint8),
-               dep=np.zeros((m + 1, 6)), f=np.full(m + 1, np.nan), c=np.zeros(m + 1),
-               conv=np.ones(m + 1, dtype=bool), hist=np.zeros((m + 1, nh)))
+    out = {"stress": np.zeros((m + 1, 6)), "eps_p": np.zeros(m + 1), "e": np.zeros(m + 1),
+               "rho": np.zeros(m + 1), "failed": np.zeros(m + 1, dtype=np.uint8),
+               "dep": np.zeros((m + 1, 6)), "f": np.full(m + 1, np.nan), "c": np.zeros(m + 1),
+               "conv": np.ones(m + 1, dtype=bool), "hist": np.zeros((m + 1, nh))}
     strain = np.zeros((m + 1, 6))
     strain[0] = eps[0]
 
@@ -202,7 +207,7 @@ def driver(material: Material, strain_history, dt, *, stress_free=None, spin=Non
         de[presc] = eps[k + 1, presc] - strain[k, presc]
         W = Ws[k][None]
 
-        def run(de_vec):
+        def run(de_vec, h=h, W=W):
             _assign(trial, st)
             trial.rho[:] = st.rho * np.exp(-(de_vec[0] + de_vec[1] + de_vec[2]))
             D = _to_tensor(de_vec / h)[None]
@@ -274,7 +279,7 @@ def cyclic_strain_history(points, steps_per_segment: int, component: int = 0,
     inc = seg.max() / int(steps_per_segment)
     vals = [pts[:1]]
     for a, b, s in zip(pts[:-1], pts[1:], seg):
-        ns = max(int(round(s / inc)), 1)
+        ns = max(round(s / inc), 1)
         vals.append(np.linspace(a, b, ns + 1)[1:])
     v = np.concatenate(vals)
     if direction is not None:

@@ -9,8 +9,13 @@ from __future__ import annotations
 
 import numpy as np
 
-__all__ = ["orthotropic_stiffness", "isotropic_stiffness", "axes_from_vectors",
-           "rotation_about", "check_axes"]
+__all__ = [
+    "axes_from_vectors",
+    "check_axes",
+    "isotropic_stiffness",
+    "orthotropic_stiffness",
+    "rotation_about",
+]
 
 
 def _triple(name, v):

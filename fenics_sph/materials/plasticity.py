@@ -24,16 +24,22 @@ import numpy as np
 from fenics_sph.materials import _return_map as _rm
 from fenics_sph.materials.base import Material, MaterialState, check_positive
 from fenics_sph.materials.eos import EOS
-from fenics_sph.materials.orthotropic import (check_axes, isotropic_stiffness,
-                                              orthotropic_stiffness)
+from fenics_sph.materials.orthotropic import check_axes, isotropic_stiffness, orthotropic_stiffness
 from fenics_sph.materials.rate import JohnsonCook, RateLaw
 from fenics_sph.materials.spall import SpallCriterion
 
-__all__ = ["ElasticPlastic", "VonMises", "Hill48", "OrthotropicElastic",
-           "hill_from_lankford", "hill_matrix", "hill_directional_yield",
-           "ReturnMapError"]
+__all__ = [
+    "ElasticPlastic",
+    "Hill48",
+    "OrthotropicElastic",
+    "ReturnMapError",
+    "VonMises",
+    "hill_directional_yield",
+    "hill_from_lankford",
+    "hill_matrix",
+]
 
-_ISO = dict(F=0.5, G=0.5, H=0.5, L=1.5, M=1.5, N=1.5)
+_ISO = {"F": 0.5, "G": 0.5, "H": 0.5, "L": 1.5, "M": 1.5, "N": 1.5}
 
 
 class ReturnMapError(RuntimeError):
@@ -76,7 +82,7 @@ def hill_from_lankford(R: float, P: float, Q_xy: float = 1.0, Q_yz: float | None
     N = 0.5 * (2 * Q_xy + 1) * (R + P) / (P * (1 + R))
     L = 1.5 if Q_yz is None else 0.5 * (2 * Q_yz + 1) * (R + P) / (P * (1 + R))
     M = 1.5 if Q_zx is None else 0.5 * (2 * Q_zx + 1) * (R + P) / (P * (1 + R))
-    return dict(F=F, G=G, H=H, L=L, M=M, N=N)
+    return {"F": F, "G": G, "H": H, "L": L, "M": M, "N": N}
 
 
 def hill_matrix(F, G, H, L, M, N) -> np.ndarray:
@@ -350,8 +356,8 @@ class ElasticPlastic(Material):
         if status.any():
             bad = np.flatnonzero(status)
             i = int(bad[0])
-            info = dict(stress=state.stress[i].tolist(), eps_p=float(state.eps_p[i]),
-                        D=np.asarray(D[i]).tolist(), dt=float(dt))
+            info = {"stress": state.stress[i].tolist(), "eps_p": float(state.eps_p[i]),
+                        "D": np.asarray(D[i]).tolist(), "dt": float(dt)}
             raise ReturnMapError(
                 f"return map did not converge at {bad.size} point(s); first at index {i}: "
                 f"{info}", index=i, state=info)
@@ -454,9 +460,9 @@ class Hill48(ElasticPlastic):
     def __init__(self, E, nu, rho, sigma_y, hardening_modulus, beta=1.0, *, F=None, G=None,
                  H=None, L=None, M=None, N=None, R=None, P=None, Q_xy=None, Q_yz=None,
                  Q_zx=None, shear_moduli=None, axes=None, **options):
-        coeffs = dict(F=F, G=G, H=H, L=L, M=M, N=N)
+        coeffs = {"F": F, "G": G, "H": H, "L": L, "M": M, "N": N}
         given = {k: v for k, v in coeffs.items() if v is not None}
-        lank = dict(R=R, P=P, Q_xy=Q_xy, Q_yz=Q_yz, Q_zx=Q_zx)
+        lank = {"R": R, "P": P, "Q_xy": Q_xy, "Q_yz": Q_yz, "Q_zx": Q_zx}
         if given and any(v is not None for v in lank.values()):
             raise ValueError("give either F, G, H, L, M, N or the Lankford R, P, Q_xy, ...")
         if given:

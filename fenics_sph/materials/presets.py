@@ -23,8 +23,18 @@ from fenics_sph.materials.fluid import Fluid
 from fenics_sph.materials.plasticity import Hill48, VonMises
 from fenics_sph.materials.spall import PressureCutoff
 
-__all__ = ["steel", "al7010_t6", "al6082_t6", "pmma", "al2024", "al2024_anisotropic",
-           "water", "preset", "PRESETS", "moduli_from_sound_speeds"]
+__all__ = [
+    "PRESETS",
+    "al2024",
+    "al2024_anisotropic",
+    "al6082_t6",
+    "al7010_t6",
+    "moduli_from_sound_speeds",
+    "pmma",
+    "preset",
+    "steel",
+    "water",
+]
 
 
 def moduli_from_sound_speeds(rho, c_l, c_s):
@@ -73,7 +83,7 @@ def al7010_t6(spall=True, **options) -> Hill48:
     """
     rho = 2810.0
     eos = MieGruneisen(rho0=rho, C=5200.0, S1=1.36, S2=0.0, S3=0.0, gamma0=2.2, a=0.48)
-    opts = dict(eos=eos, spall=_spall(spall, -1.3e9))
+    opts = {"eos": eos, "spall": _spall(spall, -1.3e9)}
     opts.update(options)
     return Hill48((70.6e9, 71.1e9, 70.6e9), 0.342, rho, 564e6, 0.13e9, 1.0, R=1.0, P=0.719,
                   Q_xy=1.0, shear_moduli=(26.31e9, 26.48e9, 26.48e9), **opts)
@@ -92,7 +102,7 @@ def al6082_t6(spall=False, **options) -> VonMises:
     rho = 2700.0
     E, nu, _, _ = moduli_from_sound_speeds(rho, 6400.0, 3150.0)
     eos = MieGruneisen(rho0=rho, C=5240.0, S1=1.4, S2=0.0, S3=0.0, gamma0=1.97, a=0.48)
-    opts = dict(eos=eos, spall=_spall(spall, -2.5e9))
+    opts = {"eos": eos, "spall": _spall(spall, -2.5e9)}
     opts.update(options)
     return VonMises(E, nu, rho, 250e6, 130e6, 1.0, **opts)
 
@@ -109,7 +119,7 @@ def pmma(**options) -> VonMises:
     C = 2180.0
     E, nu = _e_nu_from_K_G(rho * C * C, 2.3e9)
     eos = MieGruneisen(rho0=rho, C=C, S1=2.088, S2=-1.124, S3=0.0, gamma0=0.85, a=0.0)
-    opts = dict(eos=eos)
+    opts = {"eos": eos}
     opts.update(options)
     return VonMises(E, nu, rho, 70e6, 300e6, 1.0, **opts)
 

@@ -14,7 +14,7 @@ import numpy as np
 from fenics_sph.materials import _return_map as _rm
 from fenics_sph.materials.base import check_positive
 
-__all__ = ["RateLaw", "CowperSymonds", "JohnsonCook", "TabulatedRate"]
+__all__ = ["CowperSymonds", "JohnsonCook", "RateLaw", "TabulatedRate"]
 
 
 class RateLaw:

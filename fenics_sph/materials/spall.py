@@ -12,7 +12,7 @@ import numpy as np
 from fenics_sph.materials import _return_map as _rm
 from fenics_sph.materials.base import check_positive
 
-__all__ = ["SpallCriterion", "PressureCutoff", "MaxPrincipalStress", "Grady"]
+__all__ = ["Grady", "MaxPrincipalStress", "PressureCutoff", "SpallCriterion"]
 
 
 class SpallCriterion:
