@@ -118,3 +118,21 @@ def test_total_lagrangian_2d_rigid_rotation_is_stress_free():
     J = np.linalg.det(body.F)
     assert np.allclose(J, 1.0, atol=1e-3)
     assert np.abs(body.stress).max() < 1e-3 * 210e9 * omega * 2e-4
+
+
+@pytest.mark.parametrize("formulation", ["updated", "total_lagrangian"])
+def test_deactivated_particles_leave_the_sums(formulation):
+    """A deactivated particle neither moves nor pushes: the rest behaves as without it."""
+    steel = fm.LinearElastic(E=1e9, nu=0.0, rho=1000.0)
+    kw = dict(material=steel, formulation=formulation)
+    a = ParticleBody.box([0.0], [0.2], 0.01, **kw)
+    a.v[:, 0] = np.linspace(-1.0, 1.0, a.n_owned)
+    assert a.deactivate(lambda x: x[0] > 0.15) == 5
+    b = ParticleBody(a.x[:15], a.v[:15], masses=a.m[:15], h=a.h[:15], spacing=0.01, **kw)
+    x_off = a.x[15:].copy()
+    sa, sb = Simulation([a]), Simulation([b])
+    for _ in range(10):
+        sa.step()
+        sb.step()
+    assert np.array_equal(a.x[15:], x_off)
+    assert np.allclose(a.x[:15], b.x, rtol=0.0, atol=1e-14)

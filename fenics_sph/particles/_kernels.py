@@ -24,18 +24,28 @@ from numba import njit, prange
 CUBIC = 0
 WENDLAND = 1
 
-# Voigt index of the tensor component (a, b)
-_VA = np.array([[0, 3, 5], [3, 1, 4], [5, 4, 2]], dtype=np.int64)
 
 
 # ---------------------------------------------------------------------------------------
 # smoothing kernels
 # ---------------------------------------------------------------------------------------
 @njit(cache=True, inline="always")
+def _va(a, b):
+    """Voigt index (xx, yy, zz, xy, yz, zx) of the tensor component (a, b)."""
+    if a == b:
+        return a
+    if a + b == 1:
+        return 3
+    if a + b == 3:
+        return 4
+    return 5
+
+
+@njit(cache=True, inline="always")
 def kernel_w(kind, dim, r, h):
     """Kernel value ``W(r, h)``, 1/m^dim (support radius 2h for both kinds)."""
     q = r / h
-    if kind == CUBIC:
+    if kind == 0:  # CUBIC (kinds are literals: no globals in kernels)
         if dim == 1:
             s = 2.0 / 3.0 / h
         elif dim == 2:
@@ -63,7 +73,7 @@ def kernel_w(kind, dim, r, h):
 def kernel_dw(kind, dim, r, h):
     """Radial derivative ``dW/dr (r, h)``, 1/m^(dim+1)."""
     q = r / h
-    if kind == CUBIC:
+    if kind == 0:  # CUBIC (kinds are literals: no globals in kernels)
         if dim == 1:
             s = 2.0 / 3.0 / (h * h)
         elif dim == 2:
@@ -92,7 +102,7 @@ def kernel_fw(kind, dim, r, ih):
     (1/m^(dim+2)); the form the pair loops use, with one division fewer."""
     q = r * ih
     ih2 = ih * ih
-    if kind == CUBIC:
+    if kind == 0:  # CUBIC (kinds are literals: no globals in kernels)
         if dim == 1:
             s = 2.0 / 3.0 * ih2 * ih
         elif dim == 2:
@@ -543,7 +553,7 @@ def momentum_general(x, v, m, rho, h, c, stress, offsets, idx, n_owned, dim, kin
         ri2 = 1.0 / (rho[i] * rho[i])
         for a in range(dim):
             for b in range(dim):
-                Ai[a, b] = stress[i, _VA[a, b]] * ri2
+                Ai[a, b] = stress[i, _va(a, b)] * ri2
         if corrected:
             Ai = Ai @ C[i]
         g = np.zeros(3)
@@ -567,7 +577,7 @@ def momentum_general(x, v, m, rho, h, c, stress, offsets, idx, n_owned, dim, kin
             rj2 = 1.0 / (rho[j] * rho[j])
             for a in range(dim):
                 for b in range(dim):
-                    Aj[a, b] = stress[j, _VA[a, b]] * rj2
+                    Aj[a, b] = stress[j, _va(a, b)] * rj2
             if corrected:
                 Aj = Aj @ C[j]
             pi = 0.0
@@ -815,9 +825,13 @@ def tl_gradient_tensor(X, y, V0, h0, offsets, idx, n_owned, dim, kind, hrule, co
 
 @njit(cache=True, parallel=True)
 def tl_velocity_gradient(F, Fdot, n_owned, L):
-    """``L = dF/dt F^-1`` for the owned rows (thesis ch. 8, Eq. 8.11)."""
+    """``L = dF/dt F^-1`` for the owned rows (thesis ch. 8, Eq. 8.11); 0 where ``F`` is
+    singular (the caller reports ``det F <= 0``)."""
     for i in prange(n_owned):
-        L[i] = Fdot[i] @ np.linalg.inv(F[i])
+        if np.linalg.det(F[i]) > 0.0:
+            L[i] = Fdot[i] @ np.linalg.inv(F[i])
+        else:
+            L[i] = 0.0
 
 
 @njit(cache=True, parallel=True)
@@ -827,10 +841,13 @@ def tl_nominal_stress(F, stress, n_owned, P, J):
         s = np.empty((3, 3))
         for a in range(3):
             for b in range(3):
-                s[a, b] = stress[i, _VA[a, b]]
+                s[a, b] = stress[i, _va(a, b)]
         Ji = np.linalg.det(F[i])
         J[i] = Ji
-        P[i] = Ji * (np.linalg.inv(F[i]) @ s)
+        if Ji > 0.0:
+            P[i] = Ji * (np.linalg.inv(F[i]) @ s)
+        else:
+            P[i] = 0.0
 
 
 @njit(cache=True, parallel=True)

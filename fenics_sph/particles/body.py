@@ -398,6 +398,25 @@ class ParticleBody:
         self._planes.append((p, nrm / ln))
         self.nlist = None
 
+    def deactivate(self, where) -> int:
+        """Take particles out of every sum (erosion, or particles a user removes).
+
+        Args:
+            where: a boolean mask (n,) or a function of the coordinates (3, n) as in
+                :meth:`prescribe_velocity`. Inactive particles keep their mass and state
+                but feel and exert no forces and do not move.
+
+        Returns:
+            The number of particles deactivated now.
+        """
+        mask = self._mask(where, "where") if callable(where) else np.asarray(where, bool)
+        if mask.shape != (self.n_owned,):
+            raise ValueError(f"where: a mask of shape ({self.n_owned},) expected")
+        new = int(np.sum(mask & self.active))
+        self.active &= ~mask
+        self.nlist = None          # rebuilt without them
+        return new
+
     def _mask(self, where, argname) -> np.ndarray:
         x3 = np.zeros((3, self.n_owned))
         x3[: self.dim] = self.x.T
@@ -427,8 +446,7 @@ class ParticleBody:
         self.c[:] = self.material.wave_speed(self.state)
         if self.formulation == "total_lagrangian":
             self.X = self.x.copy()
-            self.nlist = neighbours(self.X, self.h0, support=2.0, h_rule=self.h_rule)
-            self.n_builds += 1
+            self._build_tl_list()
             if self.corrected:
                 K.correction_matrices(self.X, self.m, self.rho0, self.h0, self.nlist.offsets,
                                       self.nlist.indices, self.n_owned, self.dim, self._kind,
@@ -505,9 +523,27 @@ class ParticleBody:
             return self.C
         return np.concatenate([self.C, self._ghost_tensors(self.C)])
 
+    def _filter_active(self, nl: NeighbourList) -> NeighbourList:
+        if self.active.all():
+            return nl
+        act = np.concatenate([self.active, self.active[self._g_src]])
+        i, j = nl.pairs()
+        keep = act[i] & act[j]
+        cnt = np.bincount(i[keep], minlength=self.n_owned)
+        return NeighbourList(np.concatenate([[0], np.cumsum(cnt)]).astype(np.int64),
+                             np.ascontiguousarray(j[keep]))
+
+    def _build_tl_list(self) -> None:
+        """The fixed reference-configuration list of the total-Lagrangian form."""
+        nl = neighbours(self.X, self.h0, support=2.0, h_rule=self.h_rule, sort=False)
+        self.nlist = self._filter_active(nl)
+        self.n_builds += 1
+
     def _ensure_neighbours(self, x: np.ndarray) -> None:
         """Build the Verlet neighbour list at ``x`` unless the last one is still valid."""
         if self.formulation == "total_lagrangian":
+            if self.nlist is None:
+                self._build_tl_list()
             return
         if self.nlist is not None:
             # valid while every particle moved less than skin/2 of its h at the build and
@@ -528,14 +564,7 @@ class ParticleBody:
         xa, _, _, _, ha, _ = self._all(x)
         nl = neighbours(xa[: self.n_owned], ha[: self.n_owned], xa, ha,
                         support=2.0 * (1.0 + self.skin), h_rule=self.h_rule, sort=False)
-        if not self.active.all():
-            act = np.concatenate([self.active, self.active[self._g_src]])
-            i, j = nl.pairs()
-            keep = act[i] & act[j]
-            cnt = np.bincount(i[keep], minlength=self.n_owned)
-            nl = NeighbourList(np.concatenate([[0], np.cumsum(cnt)]).astype(np.int64),
-                               np.ascontiguousarray(j[keep]))
-        self.nlist = nl
+        self.nlist = self._filter_active(nl)
         self.n_builds += 1
         self.timings["neighbours"] += time.perf_counter() - t0
 
@@ -556,6 +585,7 @@ class ParticleBody:
         dt = float(dt)
         n, d = self.n_owned, self.dim
         if self.formulation == "total_lagrangian":
+            self._ensure_neighbours(self.x)
             nl = self.nlist
             V0 = self.m / self.rho0
             x_half = self.x - 0.5 * dt * self.v
@@ -565,8 +595,11 @@ class ParticleBody:
                     self.C)
             K.tl_gradient_tensor(self.X, x_half, V0, self.h0, *args, Fh, True)
             K.tl_gradient_tensor(self.X, self.v, V0, self.h0, *args, Fdot, False)
-            K.tl_velocity_gradient(Fh, Fdot, n, self.L)
             K.tl_gradient_tensor(self.X, self.x, V0, self.h0, *args, self.F, True)
+            if not self.active.all():
+                Fh[~self.active] = np.eye(3)
+                self.F[~self.active] = np.eye(3)
+            K.tl_velocity_gradient(Fh, Fdot, n, self.L)
             J = np.linalg.det(self.F)
             self._check_state_finite(J, "det F")
             if np.any(J <= 0.0):
@@ -618,6 +651,7 @@ class ParticleBody:
         ``x^n``, N, into :attr:`force` (owned rows)."""
         n, d = self.n_owned, self.dim
         if self.formulation == "total_lagrangian":
+            self._ensure_neighbours(self.x)
             t0 = time.perf_counter()
             nl = self.nlist
             P = np.empty((n, 3, 3))
