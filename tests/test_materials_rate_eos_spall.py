@@ -104,9 +104,18 @@ def test_mie_gruneisen_on_the_hugoniot(gamma0, a):
         assert not np.allclose(eos.pressure(rho, 0.0), pH, rtol=1e-3)
 
 
-def test_eos_coupled_strength_deviator_and_pressure():
+EOSES = {
+    "mie_gruneisen": lambda: fm.MieGruneisen(rho0=2810.0, C=5200.0, S1=1.36, gamma0=2.2,
+                                             a=0.48),
+    "murnaghan": lambda: fm.Murnaghan(rho0=2810.0, B=2810.0 * 5200.0 ** 2 / 4.0, gamma=4.0),
+    "linear_polynomial": lambda: fm.LinearPolynomial(2810.0, C1=76e9, C2=100e9, C4=2.0),
+}
+
+
+@pytest.mark.parametrize("eos_name", sorted(EOSES))
+def test_eos_coupled_strength_deviator_and_pressure(eos_name):
     """With an EOS, the deviator is the return map's and the pressure the EOS's."""
-    eos = fm.MieGruneisen(rho0=2810.0, C=5200.0, S1=1.36, gamma0=2.2, a=0.48)
+    eos = EOSES[eos_name]()
     with_eos = fm.VonMises(70.6e9, 0.342, 2810.0, 564e6, 0.13e9, 1.0, eos=eos)
     without = fm.Hill48(70.6e9, 0.342, 2810.0, 564e6, 0.13e9, 1.0)
     eps = fm.cyclic_strain_history([0.0, -0.04, 0.01], 150)
