@@ -186,3 +186,63 @@ def test_per_point_axes_and_aopt_vectors():
     closed = np.array([m.directional_yield(t) for t in th])
     # f = R (s / sigma_theta - 1) for a uniaxial stress
     assert np.allclose(f, m.yield_radius * (s / closed - 1.0), rtol=1e-12, atol=1e-3)
+
+
+def test_return_map_solves_backward_euler_equations():
+    """NumPy check of the discrete equations at random plastic points (orthotropic, axes):
+
+    sigma = sigma_tr - dlam C g,  alpha = alpha_n + (1 - beta) C_k dlam n,
+    sigma_eq(sigma - alpha) = R(eps_p),  g = 3/2 A xi / sigma_eq (material frame).
+    """
+    rng = np.random.default_rng(7)
+    n = 64
+    beta, hp = 0.3, 667e6
+    Q = fm.rotation_about("z", 0.4) @ fm.rotation_about("x", 0.3)
+    m = fm.Hill48((72e9, 66e9, 72e9), (0.36, 0.3025, 0.33), 2710.0, 360e6, hp, beta,
+                  R=3.444, P=0.612, Q_xy=0.821, shear_moduli=(28e9, 26e9, 27e9), axes=Q)
+    st = m.create_state(n)
+    dt = 1e-6
+    D1 = rng.normal(size=(n, 3, 3)) * 5e3
+    D1 = 0.5 * (D1 + D1.transpose(0, 2, 1))
+    m.update(st, D1, np.zeros_like(D1), dt)        # a first plastic step: alpha != 0
+    s0, a0, l0 = st.stress.copy(), m.backstress(st), st.eps_p.copy()
+    D = rng.normal(size=(n, 3, 3)) * 5e3
+    D = 0.5 * (D + D.transpose(0, 2, 1))
+    m.update(st, D, np.zeros_like(D), dt)
+    dlam = st.eps_p - l0
+    plastic = dlam > 0
+    assert plastic.sum() > n // 2
+
+    def to_t(v):
+        t = np.empty((len(v), 3, 3))
+        for k, (i, j) in enumerate([(0, 0), (1, 1), (2, 2), (0, 1), (1, 2), (0, 2)]):
+            t[:, i, j] = t[:, j, i] = v[:, k]
+        return t
+
+    def to_v(t):
+        return np.stack([t[:, i, j] for i, j in [(0, 0), (1, 1), (2, 2), (0, 1), (1, 2),
+                                                  (0, 2)]], axis=1)
+
+    def mat(v):   # global -> material frame
+        return to_v(np.einsum("ia,nij,jb->nab", Q, to_t(v), Q))
+
+    C = m.stiffness
+    A = m.hill_A
+    de = mat(to_v(D * dt))
+    de_eng = de.copy()
+    de_eng[:, 3:] *= 2
+    s_tr = mat(s0) + de_eng @ C.T
+    sig, alp, alp0 = mat(st.stress), mat(m.backstress(st)), mat(a0)
+    p = plastic
+    s_tr, sig, alp, alp0, dlam = s_tr[p], sig[p], alp[p], alp0[p], dlam[p]
+    xi = sig - alp
+    q = np.sqrt(1.5 * np.einsum("ni,ij,nj->n", xi, A, xi))
+    R = m.flow_stress(st.eps_p[p])
+    assert np.allclose(q, R, rtol=1e-10, atol=0)
+    g = 1.5 * xi @ A.T / q[:, None]
+    scale = np.abs(s_tr).max()
+    assert np.abs(sig - (s_tr - dlam[:, None] * g @ C.T)).max() <= 1e-10 * scale
+    nt = g.copy()
+    nt[:, 3:] *= 0.5
+    ck = 2.0 / 3.0 * (1 - beta) * hp
+    assert np.allclose(alp, alp0 + ck * dlam[:, None] * nt, rtol=0, atol=1e-10 * scale)
