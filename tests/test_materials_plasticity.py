@@ -246,3 +246,28 @@ def test_return_map_solves_backward_euler_equations():
     nt[:, 3:] *= 0.5
     ck = 2.0 / 3.0 * (1 - beta) * hp
     assert np.allclose(alp, alp0 + ck * dlam[:, None] * nt, rtol=0, atol=1e-10 * scale)
+
+
+def test_global_frame_predictor_equals_material_frame_predictor():
+    """Isotropic elasticity: the fast path (predictor in the global frame) and the general
+    path (predictor in the material frame) give the same states under spin and plasticity."""
+    rng = np.random.default_rng(3)
+    n = 200
+    D = rng.normal(size=(n, 3, 3)) * 2e3
+    D = 0.5 * (D + D.transpose(0, 2, 1))
+    W = rng.normal(size=(n, 3, 3)) * 3e3
+    W = 0.5 * (W - W.transpose(0, 2, 1))
+    states = []
+    for fast in (True, False):
+        m = fm.Hill48(E, NU, RHO, SY, EP, 0.4, axes=fm.rotation_about("y", 0.7), **AL2024)
+        assert m._iso_el
+        m._iso_el = fast
+        st = m.create_state(n)
+        for k in range(6):
+            m.update(st, D * (-1) ** (k // 3), W, 1e-6)
+        states.append(st)
+    a, b = states
+    assert (a.eps_p > 0).sum() > n // 2
+    assert np.allclose(a.stress, b.stress, rtol=0, atol=1e-9 * np.abs(a.stress).max())
+    assert np.allclose(a.history, b.history, rtol=0, atol=1e-9 * np.abs(a.history).max())
+    assert np.allclose(a.eps_p, b.eps_p, rtol=1e-9, atol=1e-15)
