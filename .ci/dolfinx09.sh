@@ -32,7 +32,7 @@ phase_start() { PHASE_NAME=$1; PHASE_T=$(date +%s); log "== $1"; }
 TIMINGS=()
 phase_end() {
     local dt=$(( $(date +%s) - PHASE_T ))
-    TIMINGS+=("$(printf '%-28s %5ds' "$PHASE_NAME" "$dt")")
+    TIMINGS+=("$(printf '%-34s %5ds' "$PHASE_NAME" "$dt")")
     log "== $PHASE_NAME: ${dt}s"
 }
 
@@ -81,13 +81,18 @@ cleanup() {
     if [ ${#TIMINGS[@]} -gt 0 ]; then
         log "timings:"
         for m in "${TIMINGS[@]}"; do printf '    %s\n' "$m"; done
-        printf '    %-28s %5ds\n' total "$(( $(date +%s) - T_START ))"
+        printf '    %-34s %5ds\n' total "$(( $(date +%s) - T_START ))"
     fi
     exit "$rc"
 }
+CHILD=
+on_signal() {  # stop a running test command first (timeout puts it in its own process group)
+    if [ -n "$CHILD" ]; then kill -TERM "$CHILD" 2>/dev/null; wait "$CHILD" 2>/dev/null; fi
+    exit "$1"
+}
 trap cleanup EXIT
-trap 'exit 130' INT
-trap 'exit 143' TERM
+trap 'on_signal 130' INT
+trap 'on_signal 143' TERM
 
 bind() {  # bind SRC DST [ro]
     mkdir -p "$2"
@@ -245,9 +250,9 @@ phase_end
 
 mount_system
 mkdir -p "$CHROOT/var/tmp/numba-cache"
-run_tests() {  # run_tests NAME CMD...
+run_tests() {  # run_tests NAME CMD... (called with &: exec makes $! the timeout process)
     local name=$1; shift
-    env -i HOME=/root LANG=C.UTF-8 TERM=dumb MPLBACKEND=Agg OMP_NUM_THREADS=1 PY_COLORS=0 \
+    exec env -i HOME=/root LANG=C.UTF-8 TERM=dumb MPLBACKEND=Agg OMP_NUM_THREADS=1 PY_COLORS=0 \
         PATH=/opt/venv/bin:/usr/local/bin:/usr/bin:/bin \
         PYTHONPATH=/src NUMBA_CACHE_DIR=/var/tmp/numba-cache PYTHONDONTWRITEBYTECODE=1 \
         OMPI_ALLOW_RUN_AS_ROOT=1 OMPI_ALLOW_RUN_AS_ROOT_CONFIRM=1 \
@@ -259,7 +264,8 @@ run_tests() {  # run_tests NAME CMD...
 CHROOT_BIN=$(command -v chroot)
 RC_SERIAL=0; RC_MPI=0
 phase_start "pytest serial (dolfinx 0.9)"
-run_tests serial python -m pytest -q --timeout="$CASE_TIMEOUT" tests "${EXTRA_ARGS[@]}" || RC_SERIAL=$?
+run_tests serial python -m pytest -q --timeout="$CASE_TIMEOUT" tests "${EXTRA_ARGS[@]}" &
+CHILD=$!; wait "$CHILD" || RC_SERIAL=$?; CHILD=
 phase_end
 if [ $RC_SERIAL = 5 ]; then log "serial run: no tests collected (pytest exit 5)"; fi
 
@@ -267,7 +273,8 @@ if [ "${FENICS_SPH_SKIP_MPI:-0}" = 1 ]; then
     log "FENICS_SPH_SKIP_MPI=1: MPI run skipped"
 else
     phase_start "pytest mpirun -n 2 (dolfinx 0.9)"
-    run_tests mpi mpirun -n 2 --oversubscribe python -m pytest -q -m mpi --timeout="$CASE_TIMEOUT" tests "${EXTRA_ARGS[@]}" || RC_MPI=$?
+    run_tests mpi mpirun -n 2 --oversubscribe python -m pytest -q -m mpi --timeout="$CASE_TIMEOUT" tests "${EXTRA_ARGS[@]}" &
+    CHILD=$!; wait "$CHILD" || RC_MPI=$?; CHILD=
     phase_end
     if [ $RC_MPI = 5 ]; then
         log "MPI run: no mpi-marked tests collected (pytest exit 5): counted as success"
