@@ -121,6 +121,15 @@ def hill_directional_yield(theta, F, G, H, N, R: float = 1.0):
                                   + 2 * N * s * s * c * c))
 
 
+def _kinematics(D, W, n):
+    """``D``, ``W`` as C-contiguous float64 (n, 3, 3) arrays (one compiled kernel)."""
+    D = np.ascontiguousarray(D, dtype=np.float64)
+    W = np.ascontiguousarray(W, dtype=np.float64)
+    if D.shape != (n, 3, 3) or W.shape != (n, 3, 3):
+        raise ValueError(f"D and W must have shape ({n}, 3, 3), got {D.shape} and {W.shape}")
+    return D, W
+
+
 def _real(name, v):
     try:
         return float(v)
@@ -342,6 +351,7 @@ class ElasticPlastic(Material):
                 in the message; that point's state is left as it was).
         """
         n = len(state)
+        D, W = _kinematics(D, W, n)
         c = np.empty(n)
         dep = (np.zeros((0, 6)) if plastic_strain_increment is None
                else plastic_strain_increment)
@@ -418,6 +428,7 @@ class VonMises(ElasticPlastic):
         if not self._closed_form:
             return super().update(state, D, W, dt, plastic_strain_increment)
         c = np.empty(len(state))
+        D, W = _kinematics(D, W, len(state))
         dep = (np.zeros((0, 6)) if plastic_strain_increment is None
                else plastic_strain_increment)
         _rm.von_mises_update(state.stress, state.rho, state.e, state.eps_p, state.history, D,
