@@ -156,7 +156,8 @@ class ElasticPlastic(Material):
         eos: an :class:`~fenics_sph.materials.eos.EOS` or None; with an EOS only the
             deviatoric stress goes through the return map (thesis ch. 5.4.8).
         spall: a :class:`~fenics_sph.materials.spall.SpallCriterion` or None.
-        failure_strain: effective plastic strain at which the point erodes (``failed``).
+        failure_strain: plastic strain at which the point erodes (``failed``), compared with
+            ``k eps_p`` (the uniaxial plastic strain along material x; ``eps_p`` for von Mises).
         axes: (3, 3) rotation whose columns are the material axes (default identity);
             per-point axes with :meth:`set_axes`.
         use_axes: keep per-point axes that rotate with the spin (anisotropic materials).
