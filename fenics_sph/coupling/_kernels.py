@@ -14,16 +14,19 @@ from fenics_sph.particles._kernels import kernel_dw, kernel_w
 
 @njit(cache=True)
 def contact_forces(xa, va, Va, ma, dpa, ha, xb, vb, Vb, mb, dpb, hb, offsets, idx, dim, kind,
-                   K, n, persistency, fa, fb):
+                   K, n, persistency, fa, fb, shift=0.0):
     r"""Contact-potential forces between point set a (queries) and b (sources).
 
     For every pair closer than ``dp_ij = (dp_i + dp_j)/2`` (thesis ch. 3.2, theory.md
     section 5), with ``h_ij = (h_i + h_j)/2`` and ``w = W(r)/W(dp)``:
 
-    .. math:: E_{ij} = K V_i V_j W(dp_{ij}) (w^n - 1),\qquad
-              f_i = -K V_i V_j\, n\, w^{n-1}\, \frac{dW}{dr}(r_{ij})\, e_{ij} = -f_j
+    .. math:: E_{ij} = K V_i V_j W(dp_{ij}) \left(w^n - 1 - s\,n\,(w - 1)\right),\qquad
+              f_i = -K V_i V_j\, n\, (w^{n-1} - s)\, \frac{dW}{dr}(r_{ij})\, e_{ij} = -f_j
 
-    (``E`` vanishes at ``r = dp``, so the force is its exact negative gradient). With
+    (``E`` vanishes at ``r = dp``, so the force is its exact negative gradient). ``s = 0``
+    is the thesis's potential, whose force jumps from 0 to ``K V_i V_j n |W'(dp)|`` when a
+    pair comes within ``dp``; ``s = 1`` subtracts the tangent at ``w = 1``, so the force
+    also starts from zero at ``r = dp`` (continuous: no chatter, energy kept). With
     ``persistency`` the force is zero while the pair separates,
     ``(v_i - v_j) . (x_i - x_j) > 0`` (ch. 6.2.3).
 
@@ -35,6 +38,7 @@ def contact_forces(xa, va, Va, ma, dpa, ha, xb, vb, Vb, mb, dpb, hb, offsets, id
         dim: space dimension; kind: kernel kind; K: stiffness, Pa; n: exponent (>= 1).
         persistency: bool.
         fa, fb: (na, dim), (nb, dim) force accumulators, N (added to).
+        shift: ``s``, 0 (thesis) or 1 (force continuous at ``r = dp``).
 
     Returns:
         (potential energy J, smallest stable time step of the active pairs s, number of
@@ -63,13 +67,14 @@ def contact_forces(xa, va, Va, ma, dpa, ha, xb, vb, Vb, mb, dpb, hb, offsets, id
             w = kernel_w(kind, dim, r, h) / wdp
             dw = kernel_dw(kind, dim, r, h)
             kvv = K * Va[i] * Vb[j]
-            energy += kvv * wdp * (w ** n - 1.0)
+            energy += kvv * wdp * (w ** n - 1.0 - shift * n * (w - 1.0))
             active += 1
             # stiffness d2E/dr2 for the time step, with W'' by central differences
             eps = 1e-6 * h
             d2w = (kernel_dw(kind, dim, r + eps, h) - kernel_dw(kind, dim, r - eps, h)) / (
                 2.0 * eps)
-            k = kvv * n * ((n - 1.0) * w ** (n - 2.0) * dw * dw / wdp + w ** (n - 1.0) * d2w)
+            k = kvv * n * ((n - 1.0) * w ** (n - 2.0) * dw * dw / wdp
+                           + (w ** (n - 1.0) - shift) * d2w)
             if k > 0.0:
                 mu = ma[i] * mb[j] / (ma[i] + mb[j])
                 dt = np.sqrt(mu / k)  # half the limit 2 sqrt(mu / k) of a spring
@@ -77,7 +82,7 @@ def contact_forces(xa, va, Va, ma, dpa, ha, xb, vb, Vb, mb, dpb, hb, offsets, id
                     dt_min = dt
             if persistency and vr > 0.0:
                 continue
-            s = -kvv * n * w ** (n - 1.0) * dw / r
+            s = -kvv * n * (w ** (n - 1.0) - shift) * dw / r
             for d in range(dim):
                 f = s * (xa[i, d] - xb[j, d])
                 fa[i, d] += f

@@ -22,8 +22,14 @@ class ContactPotential:
     For a point ``i`` of one body and ``j`` of another, closer than the mean initial
     spacing ``dp_ij``:
 
-    .. math:: E_{ij} = K V_i V_j W(dp_{ij}) \left[\left(\frac{W(r_{ij})}{W(dp_{ij})}
-              \right)^n - 1\right],\qquad f_i = -\nabla_i E_{ij} = -f_j
+    .. math:: E_{ij} = K V_i V_j W(dp_{ij}) \left[w^n - 1 - s\,n\,(w - 1)\right],\quad
+              w = \frac{W(r_{ij})}{W(dp_{ij})},\qquad f_i = -\nabla_i E_{ij} = -f_j
+
+    with ``s = 0`` for the thesis's potential (``form="thesis"``), whose force jumps from
+    zero to ``n K V_i V_j |W'(dp)|`` (``2K`` per unit area for the 1D cubic spline with
+    ``h = dp``) as a pair comes within ``dp``, and ``s = 1`` (``form="smooth"``, the
+    default), which removes the tangent at ``r = dp`` so the force grows from zero: no
+    chatter of the contact points and the energy is kept (demos/contact_bar_impact.py).
 
     Pairs are searched within ``2 h_ij``; the force acts only while ``r_ij < dp_ij``, so
     bodies that start touching (gap = spacing) feel no force at t = 0. FE bodies take part
@@ -41,12 +47,14 @@ class ContactPotential:
         kernel: ``"cubic"`` or ``"wendland"``.
         overlap: at t = 0, refuse pairs closer than ``overlap * dp_ij`` (default 0.5):
             bodies that interpenetrate by configuration.
+        form: ``"smooth"`` (default: force continuous at ``r = dp``) or ``"thesis"``
+            (Eq. 3.1-3.20 as printed: a force jump at ``r = dp``).
 
     References: thesis ch. 3.2 (Eq. 3.1-3.20), 4.4.5, 6.2.3.
     """
 
     def __init__(self, K: float, n: float = 4, persistency: bool = False, pairs=None,
-                 kernel: str = "cubic", overlap: float = 0.5):
+                 kernel: str = "cubic", overlap: float = 0.5, form: str = "smooth"):
         try:
             K = float(K)
             n = float(n)
@@ -56,6 +64,10 @@ class ContactPotential:
             raise ValueError(f"K={K!r}: the contact stiffness must be > 0 Pa")
         if not n >= 1.0:
             raise ValueError(f"n={n!r}: the exponent must be >= 1")
+        if form not in ("smooth", "thesis"):
+            raise ValueError(f"form={form!r}: must be 'smooth' or 'thesis'")
+        self.form = form
+        self._shift = 1.0 if form == "smooth" else 0.0
         if not 0.0 <= overlap < 1.0:
             raise ValueError(f"overlap={overlap!r}: must lie in [0, 1)")
         self.K, self.n = K, n
@@ -144,7 +156,8 @@ class ContactPotential:
                 nl = neighbours(xa, ha, xb, hb, support=2.0, sort=False)
                 e, dt, act = _kernels.contact_forces(
                     xa, va, Va, ma, dpa, ha, xb, vb, Vb, mb, dpb, hb, nl.offsets, nl.indices,
-                    xa.shape[1], self.kind, self.K, self.n, self.persistency, fa, fb)
+                    xa.shape[1], self.kind, self.K, self.n, self.persistency, fa, fb,
+                    self._shift)
             dt_min = min(dt_min, dt)
             split = 1 if pa.distributed else 0
             energy[split] += e
