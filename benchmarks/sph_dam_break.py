@@ -44,12 +44,12 @@ def dam_break(dx: float, layers: int = 4, skin: float = 0.1) -> ParticleBody:
     fw, fh, cw, ch = 1.0, 2.0, 4.0, 4.0
     c0 = 10.0 * np.sqrt(2.0 * G * fh)
     eos = fm.Murnaghan(RHO0, RHO0 * c0 ** 2 / 7.0, 7.0)
-    nx, ny = int(round(fw / dx)), int(round(fh / dx))
+    nx, ny = round(fw / dx), round(fh / dx)
     gx, gy = np.meshgrid((np.arange(nx) + 0.5) * dx, (np.arange(ny) + 0.5) * dx, indexing="ij")
     water = np.stack([gx.ravel(), gy.ravel()], axis=1)
     # walls: `layers` rows below y = 0 and beside x = 0 and x = cw, up to the container height
-    wx = np.arange(-layers, int(round(cw / dx)) + layers) * dx + 0.5 * dx
-    wy = np.arange(-layers, int(round(ch / dx))) * dx + 0.5 * dx
+    wx = np.arange(-layers, round(cw / dx) + layers) * dx + 0.5 * dx
+    wy = np.arange(-layers, round(ch / dx)) * dx + 0.5 * dx
     WX, WY = np.meshgrid(wx, wy, indexing="ij")
     wall = np.stack([WX.ravel(), WY.ravel()], axis=1)
     keep = (wall[:, 1] < 0.0) | (wall[:, 0] < 0.0) | (wall[:, 0] > cw)

@@ -24,7 +24,7 @@ quick = bool(os.environ.get("CI"))
 N = 400 if quick else 800
 gamma = 1.4
 m = (0.5 * 1.0 + 0.5 * 0.125) / N                  # equal particle masses, kg/m^2
-n_left = int(round(0.5 / m))
+n_left = round(0.5 / m)
 dx_l, dx_r = 0.5 / n_left, 0.5 / (N - n_left)
 x = np.concatenate([-0.5 + (np.arange(n_left) + 0.5) * dx_l,
                     (np.arange(N - n_left) + 0.5) * dx_r])

@@ -81,7 +81,10 @@ def test_kernel_gradient_antisymmetric_and_first_moment(kernel):
 # ---------------------------------------------------------------------------------------
 def _brute(xq, hq, xs, hs, rule):
     d = np.linalg.norm(xq[:, None, :] - xs[None, :, :], axis=2)
-    hij = 0.5 * (hq[:, None] + hs[None, :]) if rule == "mean" else np.maximum(hq[:, None], hs[None, :])
+    if rule == "mean":
+        hij = 0.5 * (hq[:, None] + hs[None, :])
+    else:
+        hij = np.maximum(hq[:, None], hs[None, :])
     return [np.flatnonzero(row) for row in d < 2.0 * hij]
 
 
@@ -162,7 +165,7 @@ def test_runs_in_simulation_3d_with_symmetry_and_gravity():
 # ---------------------------------------------------------------------------------------
 def _args(n=4):
     x = np.arange(n, dtype=float)[:, None] * 0.1
-    return dict(positions=x, masses=0.1, h=0.13, spacing=0.1, material=_water())
+    return {"positions": x, "masses": 0.1, "h": 0.13, "spacing": 0.1, "material": _water()}
 
 
 @pytest.mark.parametrize("key,value,match", [

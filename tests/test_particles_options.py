@@ -21,7 +21,7 @@ def test_symmetry_plane_equals_the_mirrored_full_system():
     x[:, 0] = np.abs(x[:, 0]) + 1e-4
     v = rng.standard_normal(x.shape)
     rho = 1000.0 * (1.0 + 0.002 * rng.standard_normal(x.shape[0]))
-    kw = dict(h=0.013, spacing=0.01, material=_water(), alpha=1.0, beta=2.0)
+    kw = {"h": 0.013, "spacing": 0.01, "material": _water(), "alpha": 1.0, "beta": 2.0}
     a = ParticleBody(x, v, masses=0.1, density=rho, **kw)
     a.symmetry_plane([0.0, 0.0], [1.0, 0.0])
     R = np.array([-1.0, 1.0])
@@ -124,7 +124,7 @@ def test_total_lagrangian_2d_rigid_rotation_is_stress_free():
 def test_deactivated_particles_leave_the_sums(formulation):
     """A deactivated particle neither moves nor pushes: the rest behaves as without it."""
     steel = fm.LinearElastic(E=1e9, nu=0.0, rho=1000.0)
-    kw = dict(material=steel, formulation=formulation)
+    kw = {"material": steel, "formulation": formulation}
     a = ParticleBody.box([0.0], [0.2], 0.01, **kw)
     a.v[:, 0] = np.linspace(-1.0, 1.0, a.n_owned)
     assert a.deactivate(lambda x: x[0] > 0.15) == 5

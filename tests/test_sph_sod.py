@@ -21,7 +21,7 @@ def sod_body(N=800, h_factor=2.0, gamma=1.4):
     no wave reaches them before t = 0.2. h = h_factor * dx follows the density.
     """
     m = (0.5 * 1.0 + 0.5 * 0.125) / N
-    nl = int(round(0.5 / m))
+    nl = round(0.5 / m)
     nr = N - nl
     dxl, dxr = 0.5 / nl, 0.5 / nr
     x = np.concatenate([-0.5 + (np.arange(nl) + 0.5) * dxl, (np.arange(nr) + 0.5) * dxr])
@@ -43,7 +43,7 @@ def test_sod_shock_tube_density_l1():
     e0 = sim.energies()["total"]
     sim.run(0.2)
     x = body.x[:, 0]
-    rho_ex, u_ex, p_ex = exact_riemann(x, 0.2)
+    rho_ex, u_ex, _p_ex = exact_riemann(x, 0.2)
     sel = np.abs(x) < 0.4
     V = body.volumes
     # L1 error: (1/|Omega|) int_Omega |rho - rho_exact| dx over Omega = [-0.4, 0.4]

@@ -5,8 +5,13 @@ Imports only :mod:`fenics_sph.materials` (knows no mesh and no contact).
 
 from fenics_sph.particles import galerkin
 from fenics_sph.particles.body import ParticleBody
-from fenics_sph.particles.kernels import (KERNELS, NeighbourList, kernel_gradient, kernel_value,
-                                          neighbours)
+from fenics_sph.particles.kernels import (
+                                          KERNELS,
+                                          NeighbourList,
+                                          kernel_gradient,
+                                          kernel_value,
+                                          neighbours,
+)
 from fenics_sph.particles.operators import correction_matrices, shepard_sum, sph_gradient
 from fenics_sph.particles.riemann import exact_riemann
 

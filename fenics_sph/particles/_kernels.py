@@ -583,7 +583,8 @@ def momentum_general(x, v, m, rho, h, c, stress, offsets, idx, n_owned, dim, kin
             pi = 0.0
             if vx < 0.0:
                 mu = hij * vx / (r2 + 0.01 * hij * hij)
-                pi = (-alpha * 0.5 * (c[i] + c[j]) * mu + beta * mu * mu) / (0.5 * (rho[i] + rho[j]))
+                pi = ((-alpha * 0.5 * (c[i] + c[j]) * mu + beta * mu * mu)
+                      / (0.5 * (rho[i] + rho[j])))
             mj = m[j]
             vg = 0.0
             for a in range(dim):
@@ -908,7 +909,8 @@ def tl_momentum(X, x, v, m, rho0, h0, rho, c, P, offsets, idx, n_owned, dim, kin
             pi = 0.0
             if vx < 0.0:
                 mu = hij * vx / (cr2 + 0.01 * hij * hij)
-                pi = (-alpha * 0.5 * (c[i] + c[j]) * mu + beta * mu * mu) / (0.5 * (rho[i] + rho[j]))
+                pi = ((-alpha * 0.5 * (c[i] + c[j]) * mu + beta * mu * mu)
+                      / (0.5 * (rho[i] + rho[j])))
             rj2 = 1.0 / (rho0[j] * rho0[j])
             # the viscous term uses rho0^2/rho^2 scaling so that Pi acts like a pressure
             sc = 0.5 * (rho[i] + rho[j]) / (0.5 * (rho0[i] + rho0[j]))

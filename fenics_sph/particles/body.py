@@ -20,7 +20,8 @@ kernel in :mod:`fenics_sph.particles._kernels` or a vectorised NumPy expression.
 from __future__ import annotations
 
 import time
-from typing import Callable, Sequence
+from collections.abc import Sequence
+from typing import Callable
 
 import numpy as np
 from mpi4py import MPI
@@ -266,7 +267,7 @@ class ParticleBody:
     # ------------------------------------------------------------------------------------
     @classmethod
     def box(cls, lower, upper, spacing: float, *, material: Material, h_factor: float = 1.3,
-            velocity=None, density=None, name: str = "particles", **kwargs) -> "ParticleBody":
+            velocity=None, density=None, name: str = "particles", **kwargs) -> ParticleBody:
         """Particles on a Cartesian lattice filling the box ``[lower, upper]``.
 
         Particles sit at cell centres ``lower + (k + 1/2) dp``; the number per direction is
@@ -305,7 +306,7 @@ class ParticleBody:
 
     @classmethod
     def from_mesh(cls, mesh, *, material: Material, h_factor: float = 1.3, velocity=None,
-                  name: str = "particles", **kwargs) -> "ParticleBody":
+                  name: str = "particles", **kwargs) -> ParticleBody:
         """One particle per cell of a meshio mesh (or a gmsh ``.msh`` / any meshio file).
 
         Particles sit at the cell centroids with ``m = rho0 V_cell``; the spacing is
@@ -431,7 +432,7 @@ class ParticleBody:
         cnt = nl.counts()
         if np.any(cnt > 1):
             i = int(np.flatnonzero(cnt > 1)[0])
-            j = [int(k) for k in nl.row(i) if k != i][0]
+            j = next(int(k) for k in nl.row(i) if k != i)
             raise ValueError(f"positions: particles {i} and {j} overlap (distance "
                              f"{np.linalg.norm(self.x[i] - self.x[j]):.3e} m < 1e-3 spacing); "
                              "remove duplicate particles")
@@ -821,9 +822,7 @@ class ParticleBody:
 
 def _cell_centroids_volumes(pts, cells, ctype, tdim):
     """Centroids and volumes of meshio cells (simplices split for quads and hexahedra)."""
-    if ctype == "line":
-        simp = [cells]
-    elif ctype == "triangle":
+    if ctype == "line" or ctype == "triangle":
         simp = [cells]
     elif ctype == "quad":
         simp = [cells[:, [0, 1, 2]], cells[:, [0, 2, 3]]]

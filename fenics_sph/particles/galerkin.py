@@ -41,8 +41,13 @@ from __future__ import annotations
 import numpy as np
 
 from fenics_sph.particles import _kernels as K
-from fenics_sph.particles.kernels import (hrule_code, kernel_gradient, kernel_kind, kernel_value,
-                                          neighbours)
+from fenics_sph.particles.kernels import (
+    hrule_code,
+    kernel_gradient,
+    kernel_kind,
+    kernel_value,
+    neighbours,
+)
 
 __all__ = [
     "consistency_errors",
@@ -86,7 +91,7 @@ def shape_functions(x, m, rho, h, *, kernel: str = "cubic", h_rule: str = "mean"
     Returns:
         (n, n) array: row j holds every shape function at particle j.
     """
-    x, m, rho, h, n, dim = _setup(x, m, rho, h)
+    x, m, rho, h, _n, dim = _setup(x, m, rho, h)
     r = np.linalg.norm(x[:, None, :] - x[None, :, :], axis=2)
     W = kernel_value(r, _pair_h(h, h_rule), dim, kernel)
     return W * (m / rho)[None, :]
@@ -94,7 +99,7 @@ def shape_functions(x, m, rho, h, *, kernel: str = "cubic", h_rule: str = "mean"
 
 def shape_function_gradients(x, m, rho, h, *, kernel: str = "cubic", h_rule: str = "mean"):
     r"""``B[j, k, :]`` = :math:`\nabla N_k(x_j) = V_k\, dW/dr\, (x_j - x_k)/r`, 1/m, (n, n, dim)."""
-    x, m, rho, h, n, dim = _setup(x, m, rho, h)
+    x, m, rho, h, _n, dim = _setup(x, m, rho, h)
     d = x[:, None, :] - x[None, :, :]
     r = np.linalg.norm(d, axis=2)
     dw = kernel_gradient(r, _pair_h(h, h_rule), dim, kernel)
@@ -107,7 +112,7 @@ def mass_matrix(x, m, rho, h, *, lumped: bool = False, **kw):
     r"""Consistent mass matrix with nodal quadrature,
     :math:`M_{kl} = \sum_j m_j N_k(x_j) N_l(x_j)` (Eq. 2.92), kg, (n, n); or its row sums
     (``lumped``), which approximate :math:`m_k` (equal to it where the Shepard sum is 1)."""
-    x, m, rho, h, n, dim = _setup(x, m, rho, h)
+    x, m, rho, h, _n, _dim = _setup(x, m, rho, h)
     N = shape_functions(x, m, rho, h, **kw)
     M = N.T @ (m[:, None] * N)
     return M.sum(axis=1) if lumped else M
@@ -120,7 +125,7 @@ def stiffness_matrix_1d(x, m, rho, h, E: float, **kw):
     Args:
         E: Young's modulus, Pa.
     """
-    x, m, rho, h, n, dim = _setup(x, m, rho, h)
+    x, m, rho, h, _n, dim = _setup(x, m, rho, h)
     if dim != 1:
         raise ValueError(f"x: 1D positions expected for the 1D stiffness matrix, got dim={dim}")
     B = shape_function_gradients(x, m, rho, h, **kw)[:, :, 0]
@@ -209,7 +214,7 @@ def consistency_errors(x, V, h, *, corrected: bool = False, kernel: str = "cubic
     Returns:
         dict with ``zeroth``, ``first_kernel``, ``first_gradient`` (dimensionless).
     """
-    x, V, _, h, n, dim = _setup(x, V, 1.0, h)
+    x, V, _, h, _n, dim = _setup(x, V, 1.0, h)
     d = x[None, :, :] - x[:, None, :]                     # x_j - x_i, [i, j]
     r = np.linalg.norm(d, axis=2)
     hij = _pair_h(h, h_rule)
