@@ -12,8 +12,9 @@ elastic predictor, return map, energy, wave speed) on ``n`` points for
   point (Hill48 of thesis Table 7.6, beta = 0.5; with its orthotropic elasticity and with
   isotropic elasticity, which skips two rotations per elastic step);
 
-also the closed-form von Mises radial return for comparison. Prints a table and a JSON
-line. Figures recorded in docs/materials.md.
+also the closed-form von Mises radial return for comparison. Prints a table (best and
+median wall-clock rate, and updates per CPU-second of the process, i.e. per core, which a
+shared machine disturbs less) and a JSON line. Figures recorded in docs/materials.md.
 """
 
 from __future__ import annotations
@@ -52,16 +53,21 @@ def bench(material, n, repeat, plastic, dt=1e-6):
         Dm = -D
     material.update(s, D, W, dt)            # compile / warm
     times = []
+    cpu = []
     for k in range(repeat):
+        c0 = time.process_time()
         t0 = time.perf_counter()
         material.update(s, D if (plastic or k % 2 == 0) else Dm, W, dt)
         times.append(time.perf_counter() - t0)
+        cpu.append(time.process_time() - c0)
     if plastic:
         assert np.all(s.history[:, 7] > 0)
     else:
         assert np.all(s.eps_p == 0)
     best = min(times)
-    return n / best, n / float(np.median(times))
+    # CPU time of the process (all its threads): updates per CPU-second is the per-core
+    # throughput, and it is not inflated by waiting for a core on a shared machine
+    return n / best, n / float(np.median(times)), n / float(np.median(cpu))
 
 
 def main(argv=None):
@@ -84,16 +90,19 @@ def main(argv=None):
         for name, mat in (("Hill48 mixed", hill), ("Hill48 mixed, isotropic E", hill_iso_e),
                           ("von Mises closed form", vm)):
             for plastic in (False, True):
-                best, med = bench(mat, args.n, args.repeat, plastic)
+                best, med, per_cpu = bench(mat, args.n, args.repeat, plastic)
                 rows.append({"model": name, "step": "plastic" if plastic else "elastic",
-                                 "threads": nt, "best_per_s": best, "median_per_s": med})
-    print(f"{'model':26s} {'step':8s} {'threads':>7s} {'best M/s':>9s} {'median M/s':>11s}")
+                             "threads": nt, "best_per_s": best, "median_per_s": med,
+                             "per_cpu_s": per_cpu})
+    print(f"{'model':26s} {'step':8s} {'threads':>7s} {'best M/s':>9s} {'median M/s':>11s} "
+          f"{'M/CPU-s':>8s}")
     for r in rows:
         print(f"{r['model']:26s} {r['step']:8s} {r['threads']:7d} "
-              f"{r['best_per_s'] / 1e6:9.2f} {r['median_per_s'] / 1e6:11.2f}")
+              f"{r['best_per_s'] / 1e6:9.2f} {r['median_per_s'] / 1e6:11.2f} "
+              f"{r['per_cpu_s'] / 1e6:8.2f}")
     print(json.dumps({"n": args.n, "repeat": args.repeat, "machine": platform.platform(),
-                          "processor": platform.processor(), "numba": numba.__version__,
-                          "rows": rows}))
+                      "processor": platform.processor(), "numba": numba.__version__,
+                      "rows": rows}))
 
 
 if __name__ == "__main__":
