@@ -7,12 +7,17 @@ import json
 import os
 from pathlib import Path
 
+import h5py
 import numpy as np
 
-import h5py
-
-__all__ = ["open_h5", "write_rank_slices", "read_rank_slice", "check_writable",
-           "is_distributed", "collective_error"]
+__all__ = [
+    "check_writable",
+    "collective_error",
+    "is_distributed",
+    "open_h5",
+    "read_rank_slice",
+    "write_rank_slices",
+]
 
 
 def open_h5(path, mode: str, comm):

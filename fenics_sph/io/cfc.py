@@ -35,10 +35,14 @@ from __future__ import annotations
 import math
 
 import numpy as np
-import scipy.signal
 
-__all__ = ["CFC_CLASSES", "cfc_coefficients", "cfc_filter", "resample_uniform",
-           "cfc_gain"]
+__all__ = [
+    "CFC_CLASSES",
+    "cfc_coefficients",
+    "cfc_filter",
+    "cfc_gain",
+    "resample_uniform",
+]
 
 CFC_CLASSES = (60, 180, 600, 1000)
 _MIN_RATE_FACTOR = 10.0
@@ -86,6 +90,8 @@ def cfc_coefficients(cfc: int, dt: float) -> tuple[np.ndarray, np.ndarray]:
 def cfc_gain(cfc: int, dt: float, f) -> np.ndarray:
     """The gain (amplitude ratio) of the forward-backward CFC filter at frequencies ``f``
     (Hz): the square of one pass's ``|H(e^{i 2 pi f dt})|``."""
+    import scipy.signal  # imported here: scipy.signal takes seconds to import
+
     b, a = cfc_coefficients(cfc, dt)
     _, h = scipy.signal.freqz(b, a, worN=2.0 * np.pi * np.asarray(f, dtype=float) * dt)
     return np.abs(h) ** 2
@@ -148,6 +154,8 @@ def cfc_filter(t, y, cfc: int, *, dt: float | None = None,
         if steps.size == 0 or np.ptp(steps) > 1e-6 * np.mean(steps):
             raise ValueError("t: samples are not uniform; use resample=True")
         tu, yu = t, y
+    import scipy.signal
+
     step = float(tu[1] - tu[0])
     b, a = cfc_coefficients(cfc, step)
     n = tu.size

@@ -33,11 +33,24 @@ from pathlib import Path
 
 import numpy as np
 
-from fenics_sph.io._h5 import (check_writable, collective_error, open_h5, read_rank_slice,
-                               to_json, write_rank_slices)
+from fenics_sph.io._h5 import (
+    check_writable,
+    collective_error,
+    open_h5,
+    read_rank_slice,
+    to_json,
+    write_rank_slices,
+)
 
-__all__ = ["CHECKPOINT_VERSION", "Checkpoint", "write_checkpoint", "read_checkpoint",
-           "restart", "body_state", "set_body_state"]
+__all__ = [
+    "CHECKPOINT_VERSION",
+    "Checkpoint",
+    "body_state",
+    "read_checkpoint",
+    "restart",
+    "set_body_state",
+    "write_checkpoint",
+]
 
 log = logging.getLogger("fenics_sph.io")
 

@@ -36,7 +36,7 @@ import numpy as np
 
 from fenics_sph.io._h5 import is_distributed, open_h5
 
-__all__ = ["ParticleSeries", "PARTICLE_FIELDS", "particle_fields"]
+__all__ = ["PARTICLE_FIELDS", "ParticleSeries", "particle_fields"]
 
 # name: (components, xdmf attribute type)
 PARTICLE_FIELDS = {

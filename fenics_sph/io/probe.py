@@ -36,7 +36,7 @@ from mpi4py import MPI
 
 from fenics_sph.io._h5 import check_writable, collective_error, is_distributed
 
-__all__ = ["Probe", "QUANTITIES"]
+__all__ = ["QUANTITIES", "Probe"]
 
 QUANTITIES = {
     "displacement": "m",
@@ -171,8 +171,11 @@ class Probe:
         if hasattr(b, "V"):
             x, n, _ = _fe_nodes(b)
             tol = _fe_cell_size(b)
-            lo = comm.allreduce(x.min(axis=0) if n else np.full(3, np.inf), op=MPI.MIN)
-            hi = comm.allreduce(x.max(axis=0) if n else np.full(3, -np.inf), op=MPI.MAX)
+            lo = x.min(axis=0) if n else np.full(3, np.inf)
+            hi = x.max(axis=0) if n else np.full(3, -np.inf)
+            lo, hi = lo.copy(), hi.copy()
+            comm.Allreduce(MPI.IN_PLACE, lo, op=MPI.MIN)
+            comm.Allreduce(MPI.IN_PLACE, hi, op=MPI.MAX)
         else:
             x = np.zeros((len(b.positions), 3))
             x[:, :g] = b.positions
@@ -321,8 +324,7 @@ class Probe:
         meta = self._meta()
         tmp = csv_path.with_name(csv_path.name + ".tmp")
         with open(tmp, "w", newline="") as f:
-            for k, val in meta.items():
-                f.write(f"# {k}: {val}\n")
+            f.writelines(f"# {k}: {val}\n" for k, val in meta.items())
             w = csv.writer(f)
             w.writerow(self.header())
             for ti, row in zip(t, v):

@@ -22,18 +22,18 @@ import os
 import xml.etree.ElementTree as ET
 from pathlib import Path
 
-import numpy as np
-
-import dolfinx.fem as fem
 import dolfinx.io
+import numpy as np
+from dolfinx import fem
 
 from fenics_sph import _compat
 from fenics_sph.io._h5 import check_writable
 from fenics_sph.io.particles import ParticleSeries
 
-__all__ = ["XDMF", "FE_FIELDS"]
+__all__ = ["FE_FIELDS", "XDMF"]
 
 log = logging.getLogger("fenics_sph.io")
+ET.register_namespace("xi", "http://www.w3.org/2001/XInclude")
 
 FE_FIELDS = ("displacement", "velocity", "acceleration", "stress", "pressure",
              "plastic_strain", "eroded")
@@ -71,33 +71,49 @@ class XDMF:
         self._comm = None
 
     def open(self, sim) -> None:
-        """Create the folder and open one file per body (collective); raises a ValueError
-        before the run if the path cannot be written. After a restart the files are
-        appended to."""
+        """Create the folder and one file per body (collective); raises a ValueError
+        before the run if the path cannot be written.
+
+        After a restart (:meth:`set_state` called first) the files are appended to, with
+        the output times after the checkpoint's removed first; a file that can no longer
+        be read (the process was killed while writing it) is left as it is and a new one,
+        ``{path}_restart{step}_{body}``, continues the series."""
         comm = sim.comm
         self._comm = comm
         check_writable(self.path, comm, "path")
         restart = self._restored_steps is not None
+        fresh_prefix = f"{self.path}_restart{sim.step_count}"
         for ib, body in enumerate(sim.bodies):
             if not hasattr(body, "V") or not hasattr(body, "stress_cells"):
                 ps = ParticleSeries(body, ib, self.path, comm)
                 if restart:
                     ps.steps = [tuple(x) for x in self._restored_steps.get(body.name, [])]
-                ps.create(append=restart and ps.h5.exists())
+                    ok = comm.bcast(_readable(ps.h5) if comm.rank == 0 else None, root=0)
+                    if not ok:
+                        log.warning("restart: %s is not readable; continuing in a new file",
+                                    ps.h5)
+                        ps = ParticleSeries(body, ib, fresh_prefix, comm)
+                    ps.create(append=ok)
+                else:
+                    ps.create()
                 self._particles[body.name] = ps
                 continue
             fname = str(self.path) + f"_{body.name}.xdmf"
-            exists = comm.bcast(os.path.exists(fname) if comm.rank == 0 else None, root=0)
             mesh = body.mesh
-            if restart and exists:
-                f = dolfinx.io.XDMFFile(body.comm, fname, "a")
-            else:
-                f = dolfinx.io.XDMFFile(body.comm, fname, "w")
-                # the reference configuration
-                x_now = mesh.geometry.x.copy()
-                mesh.geometry.x[:] = body._X0
-                f.write_mesh(mesh)
-                mesh.geometry.x[:] = x_now
+            ok = False
+            if restart:
+                ok = comm.bcast(_trim_fe(fname, sim.t) if comm.rank == 0 else None, root=0)
+                if not ok:
+                    log.warning("restart: %s is not readable; continuing in a new file",
+                                fname)
+                    fname = f"{fresh_prefix}_{body.name}.xdmf"
+            if not ok:
+                with dolfinx.io.XDMFFile(body.comm, fname, "w") as f:
+                    # the reference configuration
+                    x_now = mesh.geometry.x.copy()
+                    mesh.geometry.x[:] = body._X0
+                    f.write_mesh(mesh)
+                    mesh.geometry.x[:] = x_now
             S = _compat.tensor_space(mesh, "DG", 0, (3, 3))
             P = _compat.scalar_space(mesh, "DG", 0)
             stress = fem.Function(S, name="stress")
@@ -105,7 +121,7 @@ class XDMF:
             eps_p = fem.Function(P, name="plastic_strain")
             eroded = fem.Function(P, name="eroded")
             cells = _compat.dofmap_list(P)[: body.num_cells, 0]
-            self._files[body.name] = (body, f, stress, pressure, eps_p, eroded, cells)
+            self._files[body.name] = (body, fname, stress, pressure, eps_p, eroded, cells)
 
     def maybe_write(self, sim) -> None:
         if self.every is None or sim.t >= self._next * (1.0 - 1e-12):
@@ -117,7 +133,7 @@ class XDMF:
     def write(self, sim) -> None:
         """Write every body at the current time (collective)."""
         t = float(sim.t)
-        for body, f, stress, pressure, eps_p, eroded, cells in self._files.values():
+        for body, fname, stress, pressure, eps_p, eroded, cells in self._files.values():
             s = body.stress_cells()
             full = stress.x.array.reshape(-1, 9)
             full[cells] = s[:, [0, 3, 5, 3, 1, 4, 5, 4, 2]]
@@ -128,8 +144,11 @@ class XDMF:
             eroded.x.array[cells] = fl.reshape(body.num_cells, body.nqp).mean(axis=1)
             for fn in (stress, pressure, eps_p, eroded):
                 fn.x.scatter_forward()
-            for fn in (body.u, body.v, body.a, stress, pressure, eps_p, eroded):
-                f.write_function(fn, t)
+            # opened for every output and closed again: a run killed between two outputs
+            # leaves complete files
+            with dolfinx.io.XDMFFile(body.comm, fname, "a") as f:
+                for fn in (body.u, body.v, body.a, stress, pressure, eps_p, eroded):
+                    f.write_function(fn, t)
         for ps in self._particles.values():
             ps.write(t)
         self._last_t = t
@@ -143,13 +162,13 @@ class XDMF:
         if comm.rank == 0:
             try:
                 self._collection_xml()
-            except Exception:  # noqa: BLE001 - the per-body files stay good
+            except Exception:
                 log.exception("writing the collection file %s.xdmf failed", self.path)
         comm.barrier()
 
     def _fe_grids(self, name: str):
         """(topology, geometry, {time string: [Attribute elements]}) of a dolfinx file."""
-        fname = str(self.path) + f"_{name}.xdmf"
+        fname = self._files[name][1]
         root = ET.parse(fname).getroot()
         dom = root.find("Domain")
         mesh = next(g for g in dom.findall("Grid") if g.get("GridType") == "Uniform")
@@ -193,7 +212,7 @@ class XDMF:
                     continue
                 tp, N = ps.steps[k]
                 tval = tval or repr(tp)
-                lines = ps.grid_xml(k, tp, N, ps.h5.name)
+                lines = ps.grid_xml(k, tp, N, os.path.relpath(ps.h5, self.path.parent))
                 sp.append(ET.fromstring("\n".join(lines)))
             if tval is None and t is not None:
                 tval = repr(t)
@@ -208,8 +227,6 @@ class XDMF:
         written of a state that is no longer good)."""
 
     def close(self) -> None:
-        for _, f, *_ in self._files.values():
-            f.close()
         self._files.clear()
         self._particles.clear()
 
@@ -225,3 +242,46 @@ class XDMF:
         self.count, self._next = int(sc["count"]), float(sc["next"])
         self.times = [float(x) for x in np.atleast_1d(d["times"])]
         self._restored_steps = dict(sc["particle_steps"])
+
+
+def _readable(h5path) -> bool:
+    """True if the HDF5 file opens and lists its groups (rank 0, serial)."""
+    import h5py
+
+    try:
+        with h5py.File(h5path, "r") as f:
+            list(f.keys())
+        return True
+    except (OSError, KeyError, RuntimeError):
+        return False
+
+
+def _trim_fe(fname: str, t_keep: float) -> bool:
+    """Remove the output times after ``t_keep`` from a dolfinx XDMF file and its HDF5
+    (rank 0, serial; before a restart appends to it). False if the files are unreadable."""
+    import h5py
+
+    try:
+        tree = ET.parse(fname)
+        dom = tree.getroot().find("Domain")
+        drop = []
+        for coll in dom.findall("Grid"):
+            if coll.get("GridType") != "Collection":
+                continue
+            for g in list(coll.findall("Grid")):
+                if float(g.find("Time").get("Value")) > t_keep * (1.0 + 1e-12) + 1e-300:
+                    drop += [d.text.strip().split(":", 1)[1] for d in g.iter("DataItem")]
+                    coll.remove(g)
+        h5 = os.path.splitext(fname)[0] + ".h5"
+        with h5py.File(h5, "a") as f:
+            list(f.keys())
+            for key in drop:
+                if key in f:
+                    del f[key]
+        if drop:
+            tmp = fname + ".tmp"
+            tree.write(tmp, xml_declaration=True, encoding="utf-8")
+            os.replace(tmp, fname)
+        return True
+    except (OSError, ET.ParseError, AttributeError, KeyError, ValueError, RuntimeError):
+        return False

@@ -1,0 +1,125 @@
+"""Checkpoints in-process: restart continues bitwise, the writer's interval and end, a failed
+run keeps the last good checkpoint, incompatible checkpoints are refused clearly."""
+
+import shutil
+from pathlib import Path
+
+import h5py
+import numpy as np
+import pytest
+from mpi4py import MPI
+
+import fenics_sph as fs
+from fenics_sph import _compat
+
+
+# ------------------------------------------------------------------------------------------
+# in-process checks (serial and under mpirun -n 2)
+# ------------------------------------------------------------------------------------------
+def _bar(comm, name="bar"):
+    mesh = _compat.create_box(comm, [[0, 0, 0], [0.1, 0.02, 0.02]], [8, 2, 2], "hexahedron")
+    mat = fs.materials.LinearElastic(E=210e9, nu=0.28, rho=7830.0)
+    body = fs.explicit.ExplicitBody(mesh, mat, name=name)
+    body.prescribe_velocity(lambda x: np.isclose(x[0], 0.0), (10.0, 0, 0), components=[0])
+    return body
+
+
+def _tmp(comm, factory, name):
+    return Path(comm.bcast(str(factory.mktemp(name)) if comm.rank == 0 else None))
+
+
+@pytest.mark.mpi
+def test_restart_in_process_continues_bitwise(comm, tmp_path_factory):
+    d = _tmp(comm, tmp_path_factory, "ck_inproc")
+    ref = fs.Simulation([_bar(comm)])
+    for _ in range(16):
+        ref.step()
+    sim = fs.Simulation([_bar(comm)])
+    for _ in range(8):
+        sim.step()
+    sim.checkpoint(d / "a.h5")
+    new = fs.Simulation([_bar(comm)])
+    new.restart(d / "a.h5")
+    assert new.restarted_from == str(d / "a.h5")
+    assert new.step_count == 8 and new.t == sim.t and new.dt_history == sim.dt_history
+    for _ in range(8):
+        new.step()
+    a, b = ref.bodies[0].get_state(), new.bodies[0].get_state()
+    same = all(a[k].tobytes() == b[k].tobytes() for k in a if k != "scalars")
+    assert comm.allreduce(not same, op=MPI.LOR) is False
+    assert a["scalars"] == b["scalars"]
+    assert ref.dt_history == new.dt_history
+
+
+@pytest.mark.mpi
+def test_checkpoint_writer_interval_end_and_failure(comm, tmp_path_factory):
+    d = _tmp(comm, tmp_path_factory, "ck_writer")
+    body = _bar(comm)
+    body.traction(lambda x: np.isclose(x[0], 0.1),
+                  lambda t: (np.nan if t > 3e-5 else 0.0, 0.0, 0.0))
+    sim = fs.Simulation([body])
+    ck = fs.io.Checkpoint(d / "run.h5", every_steps=5)
+    sim.output(ck)
+    sim.run(1e-5)                      # at the end of the run, and every 5 steps
+    with h5py.File(d / "run.h5", "r") as f:
+        assert json_sim(f)["step_count"] == sim.step_count
+    with pytest.raises(fs.SimulationError):
+        sim.run(1.0)                   # the NaN traction stops the run
+    failed_at = sim.step_count
+    sim.close()
+    with h5py.File(d / "run.h5", "r") as f:
+        last = json_sim(f)["step_count"]
+    assert last < failed_at and last % 5 == 0 and last > 0
+    assert not (d / "run.h5.tmp").exists()
+    again = fs.Simulation([_bar(comm)])
+    again.restart(d / "run.h5")        # the last good state restarts
+    assert again.step_count == last
+
+
+def json_sim(f):
+    import json
+    return json.loads(f.attrs["simulation"])
+
+
+@pytest.mark.mpi
+def test_incompatible_checkpoints_are_refused(comm, tmp_path_factory):
+    d = _tmp(comm, tmp_path_factory, "ck_bad")
+    sim = fs.Simulation([_bar(comm)])
+    sim.step()
+    sim.checkpoint(d / "good.h5")
+    if comm.rank == 0:
+        for name, key, val in (("version.h5", "format_version", 99),
+                               ("ranks.h5", "nranks", comm.size + 1)):
+            shutil.copy(d / "good.h5", d / name)
+            with h5py.File(d / name, "a") as f:
+                f.attrs[key] = val
+        (d / "junk.h5").write_text("not hdf5")
+    comm.barrier()
+    with pytest.raises(ValueError, match=r"format version 99 .* reads version 1 only"):
+        fs.Simulation([_bar(comm)]).restart(d / "version.h5")
+    with pytest.raises(ValueError, match=rf"written on {comm.size + 1} MPI rank\(s\), "
+                       rf"restarting on {comm.size}.*repartitioning is not supported"):
+        fs.Simulation([_bar(comm)]).restart(d / "ranks.h5")
+    with pytest.raises(ValueError, match=r"holds 1 bodies \['bar'\], the simulation has 2"):
+        fs.Simulation([_bar(comm), _bar(comm, "bar2")]).restart(d / "good.h5")
+    with pytest.raises(ValueError, match=r"bodies \['bar'\], the simulation has \['other'\]"):
+        fs.Simulation([_bar(comm, "other")]).restart(d / "good.h5")
+    with pytest.raises(ValueError, match="not a readable HDF5 file"):
+        fs.Simulation([_bar(comm)]).restart(d / "junk.h5")
+    with pytest.raises(FileNotFoundError, match="no such file"):
+        fs.Simulation([_bar(comm)]).restart(d / "missing.h5")
+
+
+@pytest.mark.mpi
+def test_unwritable_checkpoint_path_fails_before_the_run(comm, tmp_path_factory):
+    d = _tmp(comm, tmp_path_factory, "ck_ro")
+    if comm.rank == 0:
+        (d / "file").write_text("")
+    comm.barrier()
+    sim = fs.Simulation([_bar(comm)])
+    sim.output(fs.io.Checkpoint(d / "file" / "sub" / "ck.h5", every=1e-6))
+    with pytest.raises(ValueError, match="Checkpoint path=.*cannot write there"):
+        sim.run(1e-5)
+    assert sim.step_count == 0
+    with pytest.raises(ValueError, match="every="):
+        fs.io.Checkpoint(d / "x.h5", every=0.0)
