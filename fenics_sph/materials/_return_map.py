@@ -453,7 +453,8 @@ def elastoplastic_update(stress, rho, e, eps_p, history, failed, D, W, dt,
             eps_fail; only with RATE_TABULATED).
         eos_kind: -1 (no EOS) or an ``_eos`` kind; eos_params; rho0 reference density.
         spall_kind, spall_params: spall criterion.
-        wave: (3,) [P-wave modulus, max shear modulus, bulk modulus], Pa.
+        wave: (4,) [P-wave modulus, max shear modulus, bulk modulus (Pa), and the bound
+            factor ``sqrt(3/2 lambda_max)`` of the Hill matrix in the Frobenius metric].
         use_axes: 1 if history[:, 8:17] holds per-point material axes.
         iso_el: 1 if the elastic stiffness is isotropic (the predictor then runs in the
             global frame, saving two rotations per elastic step).
@@ -546,16 +547,28 @@ def elastoplastic_update(stress, rho, e, eps_p, history, failed, D, W, dt,
                 for k in range(6):
                     sig[k] += tmp[k]
                 if plastic == 1:
-                    for k in range(6):
-                        xi[k] = sig[k]
-                    if not inframe:
-                        _rot_in(xi, q)
-                    for k in range(6):
-                        xi[k] -= alp[k]
                     lam_n = eps_p[i]
                     R, Rp, ck = flow_stress(hard, rate_kind, rate_params, tab, lam_n, epsdot)
-                    qtr = np.sqrt(max(_hill_q2(xi, an, ash), 0.0))
-                    if qtr - R > tol * R:
+                    inside = False
+                    if not inframe:
+                        # rotation-invariant bound sigma_eq <= wave[3] (|dev sigma| + |alpha|)
+                        # (Frobenius norms): points well inside skip the rotation
+                        sm = (sig[0] + sig[1] + sig[2]) / 3.0
+                        n2 = ((sig[0] - sm) ** 2 + (sig[1] - sm) ** 2 + (sig[2] - sm) ** 2
+                              + 2.0 * (sig[3] * sig[3] + sig[4] * sig[4] + sig[5] * sig[5]))
+                        a2 = (alp[0] * alp[0] + alp[1] * alp[1] + alp[2] * alp[2]
+                              + 2.0 * (alp[3] * alp[3] + alp[4] * alp[4] + alp[5] * alp[5]))
+                        inside = wave[3] * (np.sqrt(n2) + np.sqrt(a2)) < (1.0 - 1e-10) * R
+                    qtr = 0.0
+                    if not inside:
+                        for k in range(6):
+                            xi[k] = sig[k]
+                        if not inframe:
+                            _rot_in(xi, q)
+                        for k in range(6):
+                            xi[k] -= alp[k]
+                        qtr = np.sqrt(max(_hill_q2(xi, an, ash), 0.0))
+                    if not inside and qtr - R > tol * R:
                         if not inframe:
                             for k in range(6):
                                 sig[k] = xi[k] + alp[k]

@@ -236,7 +236,11 @@ class ElasticPlastic(Material):
         Sn = np.linalg.inv(C[:3, :3])
         self.E0 = float(E0) if E0 is not None else float(1.0 / Sn[0, 0])
         self.bulk_modulus = float(1.0 / Sn.sum())
-        self._wave = np.array([C[[0, 1, 2], [0, 1, 2]].max(), self._cs.max(), self.bulk_modulus])
+        # sigma_eq^2 = 3/2 xi^T A xi <= 3/2 lam_max |xi|_F^2 (Frobenius metric: shears count
+        # twice), a rotation-invariant bound the kernel uses to skip points well inside
+        lam_max = max(np.linalg.eigvalsh(A[:3, :3]).max(), 0.5 * A[3:, 3:].diagonal().max())
+        self._wave = np.array([C[[0, 1, 2], [0, 1, 2]].max(), self._cs.max(), self.bulk_modulus,
+                               np.sqrt(1.5 * lam_max)])
         self._hard = np.array([self.sigma_y if self.plastic else 1.0, self.hardening_modulus,
                                self.beta, self.k, self.E0, self.failure_strain,
                                getattr(self.rate, "B", 0.0), getattr(self.rate, "n", 1.0)])
