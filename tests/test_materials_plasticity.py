@@ -271,3 +271,18 @@ def test_global_frame_predictor_equals_material_frame_predictor():
     assert np.allclose(a.stress, b.stress, rtol=0, atol=1e-9 * np.abs(a.stress).max())
     assert np.allclose(a.history, b.history, rtol=0, atol=1e-9 * np.abs(a.history).max())
     assert np.allclose(a.eps_p, b.eps_p, rtol=1e-9, atol=1e-15)
+
+
+def test_frobenius_bound_of_the_hill_stress_is_an_upper_bound():
+    """The kernel's skip test: sigma_eq(xi) <= b |dev xi|_F, tight for von Mises."""
+    rng = np.random.default_rng(11)
+    xi = rng.normal(size=(2000, 6)) * 1e8
+    fro = np.sqrt(((xi[:, :3] - xi[:, :3].mean(1, keepdims=True)) ** 2).sum(1)
+                  + 2 * (xi[:, 3:] ** 2).sum(1))
+    for hill, tight in ((AL2024, False), (ISO, True)):
+        m = fm.Hill48(E, NU, RHO, SY, EP, **hill)
+        q = np.sqrt(1.5 * np.einsum("ni,ij,nj->n", xi, m.hill_A, xi))
+        b = m._wave[3] * fro
+        assert np.all(q <= b * (1 + 1e-12))
+        if tight:
+            assert np.allclose(q, b, rtol=1e-12)
