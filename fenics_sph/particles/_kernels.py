@@ -239,6 +239,70 @@ def _search_pass(xq, hq, xs, hs, dim, hrule, radius, lo, cell, ncell, order, sta
             offsets[i + 1] = cnt
 
 
+@njit(cache=True, inline="always")
+def _block(xqi, dim, lo, cell, ncell):
+    """The cell-index ranges of the 3^dim block around the point ``xqi``."""
+    q0, q1, q2 = _cell_of(xqi, dim, lo, cell, ncell)
+    return (max(q0 - 1, 0), min(q0 + 1, ncell[0] - 1), max(q1 - 1, 0),
+            min(q1 + 1, ncell[1] - 1), max(q2 - 1, 0), min(q2 + 1, ncell[2] - 1))
+
+
+@njit(cache=True, parallel=True)
+def _candidate_counts(xq, dim, lo, cell, ncell, start, cap):
+    """Upper bound of the neighbours of every query: the sources in its cell block."""
+    for i in prange(xq.shape[0]):
+        lo0, hi0, lo1, hi1, lo2, hi2 = _block(xq[i], dim, lo, cell, ncell)
+        cnt = 0
+        for c2 in range(lo2, hi2 + 1):
+            for c1 in range(lo1, hi1 + 1):
+                k0 = (c2 * ncell[1] + c1) * ncell[0]
+                cnt += start[k0 + hi0 + 1] - start[k0 + lo0]
+        cap[i + 1] = cnt
+
+
+@njit(cache=True, parallel=True)
+def _search_buffered(xq, hq, xs_sorted, hs_sorted, order, dim, hrule, radius, lo, cell,
+                     ncell, start, capoff, buf, counts):
+    """One distance pass: the neighbours of query ``i`` into ``buf[capoff[i]:]``.
+
+    The sources are read in cell order (``xs_sorted = xs[order]``), so the inner loop runs
+    over contiguous memory; a row of cells in x is one contiguous range.
+    """
+    for i in prange(xq.shape[0]):
+        lo0, hi0, lo1, hi1, lo2, hi2 = _block(xq[i], dim, lo, cell, ncell)
+        hi = hq[i]
+        x0 = xq[i, 0]
+        x1 = xq[i, 1] if dim > 1 else 0.0
+        x2 = xq[i, 2] if dim > 2 else 0.0
+        pos = capoff[i]
+        for c2 in range(lo2, hi2 + 1):
+            for c1 in range(lo1, hi1 + 1):
+                k0 = (c2 * ncell[1] + c1) * ncell[0]
+                for s in range(start[k0 + lo0], start[k0 + hi0 + 1]):
+                    dx = x0 - xs_sorted[s, 0]
+                    r2 = dx * dx
+                    if dim > 1:
+                        dx = x1 - xs_sorted[s, 1]
+                        r2 += dx * dx
+                    if dim > 2:
+                        dx = x2 - xs_sorted[s, 2]
+                        r2 += dx * dx
+                    rad = radius * pair_h(hrule, hi, hs_sorted[s])
+                    if r2 < rad * rad:
+                        buf[pos] = order[s]
+                        pos += 1
+        counts[i] = pos - capoff[i]
+
+
+@njit(cache=True, parallel=True)
+def _compact(capoff, buf, offsets, idx):
+    for i in prange(offsets.shape[0] - 1):
+        a = offsets[i]
+        b = capoff[i]
+        for k in range(offsets[i + 1] - a):
+            idx[a + k] = buf[b + k]
+
+
 @njit(cache=True)
 def _sort_rows(offsets, idx):
     """Sort every row of a CSR list (deterministic order, independent of the cell layout)."""
@@ -291,6 +355,31 @@ def neighbour_search(xq, hq, xs, hs, dim, hrule, radius, max_cells_factor, sort_
     for d in range(dim):
         ncell[d] = int(np.floor((hi[d] - lo[d]) / cell)) + 1
     order, start = bin_sources(xs, dim, lo, cell, ncell)
+    # one distance pass into a buffer bounded by the candidate counts, unless that buffer
+    # would be large (dense 3D sets): then count and fill in two distance passes
+    cap = np.zeros(nq + 1, dtype=np.int64)
+    _candidate_counts(xq, dim, lo, cell, ncell, start, cap)
+    for i in range(nq):
+        cap[i + 1] += cap[i]
+    if cap[nq] <= 64 * 1024 * 1024:
+        xs_sorted = np.empty((ns, dim))
+        hs_sorted = np.empty(ns)
+        for s in range(ns):
+            j = order[s]
+            for d in range(dim):
+                xs_sorted[s, d] = xs[j, d]
+            hs_sorted[s] = hs[j]
+        buf = np.empty(cap[nq], dtype=np.int32)
+        counts = np.empty(nq, dtype=np.int64)
+        _search_buffered(xq, hq, xs_sorted, hs_sorted, order, dim, hrule, radius, lo, cell,
+                         ncell, start, cap, buf, counts)
+        for i in range(nq):
+            offsets[i + 1] = offsets[i] + counts[i]
+        idx = np.empty(offsets[nq], dtype=np.int32)
+        _compact(cap, buf, offsets, idx)
+        if sort_rows:
+            _sort_rows(offsets, idx)
+        return offsets, idx
     dummy = np.zeros(0, dtype=np.int32)
     _search_pass(xq, hq, xs, hs, dim, hrule, radius, lo, cell, ncell, order, start,
                  offsets, dummy, False)
