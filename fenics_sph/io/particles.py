@@ -100,7 +100,8 @@ def _item(h5name: str, dset: str, shape: tuple, dtype) -> str:
 class ParticleSeries:
     """The XDMF/HDF5 series of one particle body (used by :class:`fenics_sph.io.XDMF`)."""
 
-    def __init__(self, body, body_id: int, prefix: str | os.PathLike, comm):
+    def __init__(self, body, body_id: int, prefix: str | os.PathLike, comm, fields=None):
+        self.fields = [f for f in PARTICLE_FIELDS if fields is None or f in fields]
         self.body = body
         self.body_id = int(body_id)
         self.comm = comm
@@ -125,7 +126,8 @@ class ParticleSeries:
     def write(self, t: float) -> None:
         """Append the particles at time ``t`` (collective)."""
         comm = self.comm
-        fields = particle_fields(self.body, self.body_id)
+        allf = particle_fields(self.body, self.body_id)
+        fields = {k: allf[k] for k in ["position", *self.fields]}
         n_local = len(fields["position"])
         if not is_distributed(self.body) and comm.rank != 0:
             n_local = 0
@@ -173,7 +175,8 @@ class ParticleSeries:
                '  <Geometry GeometryType="XYZ">',
                "    " + _item(h5name, f"{s}/position", (N, 3), np.float64),
                "  </Geometry>"]
-        for name, (nc, typ) in PARTICLE_FIELDS.items():
+        for name in self.fields:
+            nc, typ = PARTICLE_FIELDS[name]
             dtype = np.int32 if name in ("body_id", "active") else np.float64
             shape = (N,) if nc == 1 else (N, nc)
             out += [f'  <Attribute Name="{name}" AttributeType="{typ}" Center="Node">',

@@ -33,6 +33,9 @@ from fenics_sph.io.particles import ParticleSeries
 __all__ = ["FE_FIELDS", "XDMF"]
 
 log = logging.getLogger("fenics_sph.io")
+_FE_NAME = {"displacement": "displacement", "velocity": "velocity",
+            "acceleration": "acceleration", "stress": "stress", "pressure": "pressure",
+            "plastic_strain": "plastic_strain", "eroded": "eroded"}
 ET.register_namespace("xi", "http://www.w3.org/2001/XInclude")
 
 FE_FIELDS = ("displacement", "velocity", "acceleration", "stress", "pressure",
@@ -49,15 +52,28 @@ class XDMF:
             first step).
         every: output interval, s (> 0); ``None`` writes after every step.
         collection: write the collection file ``{path}.xdmf`` (default True).
+        fields: the fields to write (default all): names from :data:`FE_FIELDS` (FE
+            bodies) and :data:`~fenics_sph.io.PARTICLE_FIELDS` (particle bodies; the
+            position is always written). An unknown name is a ValueError.
 
     Attributes:
         count: the number of output times written; times: those times, s.
     """
 
     def __init__(self, path: str | os.PathLike, every: float | None = None, *,
-                 collection: bool = True):
+                 collection: bool = True, fields=None):
         if every is not None and not float(every) > 0.0:
             raise ValueError(f"every={every!r}: the output interval must be > 0 s")
+        from fenics_sph.io.particles import PARTICLE_FIELDS
+
+        known = list(FE_FIELDS) + [f for f in PARTICLE_FIELDS if f not in FE_FIELDS]
+        if fields is not None:
+            fields = [fields] if isinstance(fields, str) else list(fields)
+            bad = [f for f in fields if f not in known]
+            if bad:
+                raise ValueError(f"fields: unknown field name(s) {bad}; the fields are "
+                                 f"{known}")
+        self.fields = None if fields is None else tuple(fields)
         self.path = Path(path)
         self.every = None if every is None else float(every)
         self.collection = bool(collection)
@@ -85,14 +101,14 @@ class XDMF:
         fresh_prefix = f"{self.path}_restart{sim.step_count}"
         for ib, body in enumerate(sim.bodies):
             if not hasattr(body, "V") or not hasattr(body, "stress_cells"):
-                ps = ParticleSeries(body, ib, self.path, comm)
+                ps = ParticleSeries(body, ib, self.path, comm, self.fields)
                 if restart:
                     ps.steps = [tuple(x) for x in self._restored_steps.get(body.name, [])]
                     ok = comm.bcast(_readable(ps.h5) if comm.rank == 0 else None, root=0)
                     if not ok:
                         log.warning("restart: %s is not readable; continuing in a new file",
                                     ps.h5)
-                        ps = ParticleSeries(body, ib, fresh_prefix, comm)
+                        ps = ParticleSeries(body, ib, fresh_prefix, comm, self.fields)
                     ps.create(append=ok)
                 else:
                     ps.create()
@@ -148,7 +164,8 @@ class XDMF:
             # leaves complete files
             with dolfinx.io.XDMFFile(body.comm, fname, "a") as f:
                 for fn in (body.u, body.v, body.a, stress, pressure, eps_p, eroded):
-                    f.write_function(fn, t)
+                    if self.fields is None or _FE_NAME.get(fn.name, fn.name) in self.fields:
+                        f.write_function(fn, t)
         for ps in self._particles.values():
             ps.write(t)
         self._last_t = t
