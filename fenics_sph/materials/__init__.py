@@ -1,5 +1,10 @@
 """Constitutive models on arrays of point states (FE quadrature points or SPH particles).
 
+Elastic (isotropic, orthotropic), fluid with an EOS, and the elastic-plastic models of
+thesis ch. 5: von Mises and Hill48 with mixed hardening, strain-rate laws, EOS-coupled
+strength and spall, integrated with a closest-point return map (``VonMises``, ``Hill48``);
+the single-point ``driver`` and the thesis's data sets (``presets``). See docs/materials.md.
+
 This subpackage imports nothing else of fenics_sph: arrays in, arrays out.
 """
 
