@@ -216,3 +216,24 @@ def test_nan_force_stops_the_run():
     body.v[3, 0] = np.nan
     with pytest.raises(SimulationError, match=r"particle \d+ has a non-finite .* step"):
         sim.step()
+
+
+def test_pair_once_kernels_equal_gather_kernels():
+    """The serial kernels that evaluate each pair once give the gather kernels' sums."""
+    out = {}
+    for mode in ("once", "gather"):
+        body = ParticleBody.box([0, 0], [0.2, 0.1], 0.01, material=_water(), variable_h=True)
+        body.pair_mode = mode
+        rng2 = np.random.default_rng(8)
+        body.x += 0.002 * rng2.uniform(-1, 1, body.x.shape)
+        body.v[:] = rng2.standard_normal(body.v.shape)
+        body.h *= 1.0 + 0.2 * rng2.random(body.n_owned)
+        body.symmetry_plane([0.0, 0.0], [0.0, 1.0])
+        body.initialize(0.0)
+        body.update_state(1e-5)
+        body.compute_forces(0.0)
+        out[mode] = (body.force.copy(), body.L.copy(), body.density.copy(),
+                     body.dedt_visc.copy())
+        assert body.n_ghosts > 0
+    for a, b in zip(out["once"], out["gather"]):
+        assert np.allclose(a, b, rtol=1e-11, atol=1e-11 * np.abs(b).max())

@@ -23,6 +23,7 @@ import time
 from collections.abc import Sequence
 from typing import Callable
 
+import numba
 import numpy as np
 from mpi4py import MPI
 
@@ -206,6 +207,9 @@ class ParticleBody:
         if not 0.0 <= float(skin) <= 1.0:
             raise ValueError(f"skin={skin!r}: must lie in [0, 1]")
         self.skin = float(skin)
+        #: ``"auto"``: pair loops evaluate each pair once on one thread (serial scatter),
+        #: from both sides on several (parallel gather); ``"once"`` / ``"gather"`` force it
+        self.pair_mode = "auto"
         self.variable_h = bool(variable_h)
         g = np.zeros(d)
         if gravity is not None:
@@ -540,6 +544,14 @@ class ParticleBody:
         self.nlist = self._filter_active(nl)
         self.n_builds += 1
 
+    def _pairs_once(self) -> bool:
+        """Evaluate every pair once and scatter to both particles (serial kernels): on one
+        Numba thread with the plain gradient. With more threads the race-free gather
+        kernels (each pair evaluated from both sides) run in parallel."""
+        if self.corrected or self.pair_mode == "gather":
+            return False
+        return self.pair_mode == "once" or numba.get_num_threads() == 1
+
     def _ensure_neighbours(self, x: np.ndarray) -> None:
         """Build the Verlet neighbour list at ``x`` unless the last one is still valid."""
         if self.formulation == "total_lagrangian":
@@ -618,8 +630,12 @@ class ParticleBody:
                 K.correction_matrices(xa, ma, ra, ha, nl.offsets, nl.indices, n, d,
                                       self._kind, self._hrule, self.C)
             drho = np.empty(n)
-            K.strain_rate(xa, va, ma, ra, ha, nl.offsets, nl.indices, n, d, self._kind,
-                          self._hrule, self.corrected, self.C, self.L, drho)
+            if self._pairs_once():
+                K.strain_rate_pairs(xa, va, ma, ra, ha, nl.offsets, nl.indices, n, d,
+                                    self._kind, self._hrule, self.L, drho)
+            else:
+                K.strain_rate(xa, va, ma, ra, ha, nl.offsets, nl.indices, n, d, self._kind,
+                              self._hrule, self.corrected, self.C, self.L, drho)
             if self.density_method == "continuity":
                 self.state.rho += dt * drho
             else:
@@ -672,9 +688,14 @@ class ParticleBody:
                 K.correction_matrices(xa, ma, ra, ha, nl.offsets, nl.indices, n, d,
                                       self._kind, self._hrule, self.C)
                 Ca = self._all_C()
-            K.momentum(xa, va, ma, ra, ha, ca, self._all_stress(), nl.offsets, nl.indices,
-                       n, d, self._kind, self._hrule, self.alpha, self.beta, self.corrected,
-                       Ca, self.force, self.dedt_visc)
+            if self._pairs_once():
+                K.momentum_pairs(xa, va, ma, ra, ha, ca, self._all_stress(), nl.offsets,
+                                 nl.indices, n, d, self._kind, self._hrule, self.alpha,
+                                 self.beta, self.force, self.dedt_visc)
+            else:
+                K.momentum(xa, va, ma, ra, ha, ca, self._all_stress(), nl.offsets,
+                           nl.indices, n, d, self._kind, self._hrule, self.alpha, self.beta,
+                           self.corrected, Ca, self.force, self.dedt_visc)
         if np.any(self.gravity):
             self.force += self.m[:, None] * self.gravity
         if not self.active.all():
