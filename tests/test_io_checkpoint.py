@@ -16,8 +16,9 @@ from fenics_sph import _compat
 # ------------------------------------------------------------------------------------------
 # in-process checks (serial and under mpirun -n 2)
 # ------------------------------------------------------------------------------------------
-def _bar(comm, name="bar"):
-    mesh = _compat.create_box(comm, [[0, 0, 0], [0.1, 0.02, 0.02]], [8, 2, 2], "hexahedron")
+def _bar(comm, name="bar", length=0.1):
+    mesh = _compat.create_box(comm, [[0, 0, 0], [length, 0.02, 0.02]], [8, 2, 2],
+                              "hexahedron")
     mat = fs.materials.LinearElastic(E=210e9, nu=0.28, rho=7830.0)
     body = fs.explicit.ExplicitBody(mesh, mat, name=name)
     body.prescribe_velocity(lambda x: np.isclose(x[0], 0.0), (10.0, 0, 0), components=[0])
@@ -104,6 +105,9 @@ def test_incompatible_checkpoints_are_refused(comm, tmp_path_factory):
         fs.Simulation([_bar(comm), _bar(comm, "bar2")]).restart(d / "good.h5")
     with pytest.raises(ValueError, match=r"bodies \['bar'\], the simulation has \['other'\]"):
         fs.Simulation([_bar(comm, "other")]).restart(d / "good.h5")
+    other = _bar(comm, length=0.2)       # the same numbers of nodes and cells, longer
+    with pytest.raises(ValueError, match="body 'bar': the mesh geometry differs"):
+        fs.Simulation([other]).restart(d / "good.h5")
     with pytest.raises(ValueError, match="not a readable HDF5 file"):
         fs.Simulation([_bar(comm)]).restart(d / "junk.h5")
     with pytest.raises(FileNotFoundError, match="no such file"):

@@ -251,6 +251,15 @@ def test_probe_bad_input(comm):
             sim.run(1e-5)
         assert sim.step_count == 0
     sim, bar, water = _case(comm)
+    sim.history(fs.io.Probe(None, (0.5, 0.5, 0.5), "velocity"))
+    with pytest.raises(ValueError, match=r"is outside every body \(bar, water\)"):
+        sim.run(1e-5)
+    sim, bar, water = _case(comm)
+    anywhere = fs.io.Probe(None, (0.02, 0.035), "velocity")   # in the water, not the bar
+    sim.history(anywhere)
+    sim.step()
+    assert anywhere.body is water and anywhere.name == "water.velocity"
+    sim, bar, water = _case(comm)
     sim.history(fs.io.Probe(water, (0.5, 0.5), "velocity"))
     with pytest.raises(ValueError, match="outside body 'water'"):
         sim.run(1e-5)

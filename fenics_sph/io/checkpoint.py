@@ -225,6 +225,8 @@ def write_checkpoint(sim, path: str | os.PathLike) -> Path:
                 g.attrs["name"] = b.name
                 g.attrs["type"] = type(b).__name__
                 arrays, scalars = _split(st)
+                if hasattr(b, "mesh"):   # to check a restart has the same mesh
+                    arrays["_check/geometry"] = np.asarray(b.mesh.geometry.x)
                 for key in sorted(arrays):
                     write_rank_slices(g, key, arrays[key], comm)
                 g.attrs["scalars"] = json.dumps([json.loads(s) for s in
@@ -344,7 +346,18 @@ def restart(sim, path: str | os.PathLike) -> None:
     if sim.contact is not None and not sim._initialized:
         sim.contact.initialize(sim.bodies)
     for b, st in zip(sim.bodies, ck["bodies"]):
-        set_body_state(b, st)
+        check = st.pop("_check", {})
+        err = None
+        try:
+            set_body_state(b, st)
+        except (ValueError, KeyError) as e:
+            err = f"checkpoint {str(path)!r}: body {b.name!r} does not fit: {e}"
+        if err is None and "geometry" in check:
+            x = np.asarray(b.mesh.geometry.x)
+            if x.shape != check["geometry"].shape or not np.array_equal(x, check["geometry"]):
+                err = (f"checkpoint {str(path)!r}: body {b.name!r}: the mesh geometry differs "
+                       "from the checkpoint's (another mesh, or another partition)")
+        collective_error(sim.comm, err, ValueError)
     sim.set_state(ck["simulation"])
     for i, w in enumerate(sim._outputs):
         if not hasattr(w, "set_state"):

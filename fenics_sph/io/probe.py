@@ -76,7 +76,8 @@ class Probe:
     """A time history of one quantity (see the module docstring for the list).
 
     Args:
-        body: the body (FE or particle); ``None`` for ``"energies"`` of the whole run.
+        body: the body (FE or particle); ``None`` for ``"energies"`` of the whole run, or
+            with a point: the first body the point lies in.
         point: the point, m (for the point quantities), gdim or 3 coordinates.
         quantity: ``"displacement"``, ``"velocity"``, ``"acceleration"``,
             ``"rigid_acceleration"``, ``"energies"`` (or ``"contact_force"``, later).
@@ -103,7 +104,7 @@ class Probe:
                              f"{sorted(QUANTITIES)}")
         if quantity in _POINT_QUANTITIES and point is None:
             raise ValueError(f"quantity={quantity!r}: give the point (m) to probe")
-        if quantity in _POINT_QUANTITIES + ("rigid_acceleration",) and body is None:
+        if quantity == "rigid_acceleration" and body is None:
             raise ValueError(f"quantity={quantity!r}: give the body to probe")
         if quantity == "contact_force" and (body is None or other is None):
             raise ValueError("quantity='contact_force': give body and other (the two bodies)")
@@ -140,7 +141,10 @@ class Probe:
                              "simulation")
         q = self.quantity
         if q in _POINT_QUANTITIES:
-            self._locate(comm)
+            if self.body is None:
+                self._locate_any(sim)
+            else:
+                self._locate(comm)
             g = self._gdim()
             self.columns = [f"{q[0]}_{_AXES[c]}" for c in range(g)]
         elif q == "rigid_acceleration":
@@ -154,6 +158,21 @@ class Probe:
                                  "operator with resultant_force(body_a, body_b); the "
                                  "simulation has none (contact is not built yet)")
             self.columns = [f"F_{_AXES[c]}" for c in range(self._gdim())]
+
+    def _locate_any(self, sim) -> None:
+        """``body=None``: the first body (in the simulation's order) the point lies in."""
+        for b in sim.bodies:
+            self.body = b
+            try:
+                self._locate(sim.comm)
+            except ValueError:
+                continue
+            if self.name.startswith("all."):
+                self.name = f"{b.name}.{self.quantity}"
+            return
+        self.body = None
+        raise ValueError(f"Probe {self.name!r}: point {self.point.tolist()} is outside every "
+                         f"body ({', '.join(b.name for b in sim.bodies)})")
 
     def _gdim(self) -> int:
         b = self.body
