@@ -1036,181 +1036,190 @@ def critical_dt(h, c, v, a, n_owned, dim, courant):
 
 
 # ---------------------------------------------------------------------------------------
-# serial half-pair versions (one thread): every pair evaluated once and scattered to both
+# pair-once versions: every pair evaluated once and added to both particles. The owned rows
+# are split into ``nchunk`` contiguous chunks, one per thread; each chunk scatters into its
+# own buffer, and the buffers are summed afterwards (race-free, style.md principle 4).
 # ---------------------------------------------------------------------------------------
-@njit(cache=True)
-def strain_rate_pairs(x, v, m, rho, h, offsets, idx, n_owned, dim, kind, hrule, L, drho):
-    r""":func:`strain_rate` (plain gradient) evaluating each pair once (serial).
+@njit(cache=True, parallel=True)
+def strain_rate_pairs(x, v, m, rho, h, offsets, idx, n_owned, dim, kind, hrule, nchunk, L,
+                      drho):
+    r""":func:`strain_rate` (plain gradient) evaluating each pair once.
 
     For a pair of owned particles ``i < j`` the kernel gradient is computed once and both
     rows are updated (:math:`\nabla_j W_{ji} = -\nabla_i W_{ij}`); a ghost neighbour only
-    updates the owned row. Same sums as the gather kernel up to round-off, half the work.
+    updates the owned row. The same sums as the gather kernel up to round-off, half the
+    pair work. ``nchunk`` per-thread buffers of (n_owned, 10) doubles.
     """
     n = x.shape[0]
     V = np.empty(n)
-    for j in range(n):
+    for j in prange(n):
         V[j] = m[j] / rho[j]
-    for i in range(n_owned):
+    buf = np.zeros((nchunk, n_owned, 10))
+    size = (n_owned + nchunk - 1) // nchunk
+    for t in prange(nchunk):
+        B = buf[t]
+        for i in range(t * size, min((t + 1) * size, n_owned)):
+            xi0 = x[i, 0]
+            xi1 = _comp(x, i, 1, dim)
+            xi2 = _comp(x, i, 2, dim)
+            vi0 = v[i, 0]
+            vi1 = _comp(v, i, 1, dim)
+            vi2 = _comp(v, i, 2, dim)
+            hi = h[i]
+            Vi = V[i]
+            mi = m[i]
+            for p in range(offsets[i], offsets[i + 1]):
+                j = idx[p]
+                if j <= i:
+                    continue
+                dx0 = xi0 - x[j, 0]
+                dx1 = xi1 - _comp(x, j, 1, dim)
+                dx2 = xi2 - _comp(x, j, 2, dim)
+                r2 = dx0 * dx0 + dx1 * dx1 + dx2 * dx2
+                hij = pair_h(hrule, hi, h[j])
+                if r2 == 0.0 or r2 >= 4.0 * hij * hij:
+                    continue
+                fw = kernel_fw(kind, dim, np.sqrt(r2), 1.0 / hij)
+                g0 = fw * dx0
+                g1 = fw * dx1
+                g2 = fw * dx2
+                dv0 = v[j, 0] - vi0
+                dv1 = _comp(v, j, 1, dim) - vi1
+                dv2 = _comp(v, j, 2, dim) - vi2
+                vg = dv0 * g0 + dv1 * g1 + dv2 * g2
+                Vj = V[j]
+                B[i, 0] += Vj * dv0 * g0
+                B[i, 1] += Vj * dv0 * g1
+                B[i, 3] += Vj * dv1 * g0
+                B[i, 4] += Vj * dv1 * g1
+                B[i, 9] -= m[j] * vg
+                if dim > 2:
+                    B[i, 2] += Vj * dv0 * g2
+                    B[i, 5] += Vj * dv1 * g2
+                    B[i, 6] += Vj * dv2 * g0
+                    B[i, 7] += Vj * dv2 * g1
+                    B[i, 8] += Vj * dv2 * g2
+                if j < n_owned:
+                    B[j, 0] += Vi * dv0 * g0
+                    B[j, 1] += Vi * dv0 * g1
+                    B[j, 3] += Vi * dv1 * g0
+                    B[j, 4] += Vi * dv1 * g1
+                    B[j, 9] -= mi * vg
+                    if dim > 2:
+                        B[j, 2] += Vi * dv0 * g2
+                        B[j, 5] += Vi * dv1 * g2
+                        B[j, 6] += Vi * dv2 * g0
+                        B[j, 7] += Vi * dv2 * g1
+                        B[j, 8] += Vi * dv2 * g2
+    for i in prange(n_owned):
+        acc = np.zeros(10)
+        for t in range(nchunk):
+            for k in range(10):
+                acc[k] += buf[t, i, k]
         for a in range(3):
             for b in range(3):
-                L[i, a, b] = 0.0
-        drho[i] = 0.0
-    for i in range(n_owned):
-        xi0 = x[i, 0]
-        xi1 = _comp(x, i, 1, dim)
-        xi2 = _comp(x, i, 2, dim)
-        vi0 = v[i, 0]
-        vi1 = _comp(v, i, 1, dim)
-        vi2 = _comp(v, i, 2, dim)
-        hi = h[i]
-        Vi = V[i]
-        mi = m[i]
-        l00 = l01 = l02 = l10 = l11 = l12 = l20 = l21 = l22 = 0.0
-        dr = 0.0
-        for p in range(offsets[i], offsets[i + 1]):
-            j = idx[p]
-            if j <= i:
-                continue
-            dx0 = xi0 - x[j, 0]
-            dx1 = xi1 - _comp(x, j, 1, dim)
-            dx2 = xi2 - _comp(x, j, 2, dim)
-            r2 = dx0 * dx0 + dx1 * dx1 + dx2 * dx2
-            hij = pair_h(hrule, hi, h[j])
-            if r2 == 0.0 or r2 >= 4.0 * hij * hij:
-                continue
-            fw = kernel_fw(kind, dim, np.sqrt(r2), 1.0 / hij)
-            g0 = fw * dx0
-            g1 = fw * dx1
-            g2 = fw * dx2
-            dv0 = v[j, 0] - vi0
-            dv1 = _comp(v, j, 1, dim) - vi1
-            dv2 = _comp(v, j, 2, dim) - vi2
-            vg = dv0 * g0 + dv1 * g1 + dv2 * g2
-            t00 = dv0 * g0
-            t01 = dv0 * g1
-            t02 = dv0 * g2
-            t10 = dv1 * g0
-            t11 = dv1 * g1
-            t12 = dv1 * g2
-            t20 = dv2 * g0
-            t21 = dv2 * g1
-            t22 = dv2 * g2
-            Vj = V[j]
-            dr -= m[j] * vg
-            l00 += Vj * t00
-            l01 += Vj * t01
-            l02 += Vj * t02
-            l10 += Vj * t10
-            l11 += Vj * t11
-            l12 += Vj * t12
-            l20 += Vj * t20
-            l21 += Vj * t21
-            l22 += Vj * t22
-            if j < n_owned:
-                drho[j] -= mi * vg
-                L[j, 0, 0] += Vi * t00
-                L[j, 0, 1] += Vi * t01
-                L[j, 0, 2] += Vi * t02
-                L[j, 1, 0] += Vi * t10
-                L[j, 1, 1] += Vi * t11
-                L[j, 1, 2] += Vi * t12
-                L[j, 2, 0] += Vi * t20
-                L[j, 2, 1] += Vi * t21
-                L[j, 2, 2] += Vi * t22
-        L[i, 0, 0] += l00
-        L[i, 0, 1] += l01
-        L[i, 0, 2] += l02
-        L[i, 1, 0] += l10
-        L[i, 1, 1] += l11
-        L[i, 1, 2] += l12
-        L[i, 2, 0] += l20
-        L[i, 2, 1] += l21
-        L[i, 2, 2] += l22
-        drho[i] += dr
+                L[i, a, b] = acc[3 * a + b]
+        drho[i] = acc[9]
 
 
-@njit(cache=True)
+@njit(cache=True, parallel=True)
 def momentum_pairs(x, v, m, rho, h, c, stress, offsets, idx, n_owned, dim, kind, hrule,
-                   alpha, beta, force, dedt):
-    r""":func:`momentum` (plain gradient) evaluating each pair once (serial): the pair force
-    is added to ``i`` and subtracted from ``j``, so momentum is conserved exactly per pair."""
+                   alpha, beta, nchunk, force, dedt):
+    r""":func:`momentum` (plain gradient) evaluating each pair once: the pair force is
+    added to ``i`` and subtracted from ``j`` (momentum conserved exactly per pair).
+    ``nchunk`` per-thread buffers of (n_owned, 4) doubles."""
     n = x.shape[0]
     A = np.empty((n, 6))
-    for j in range(n):
+    for j in prange(n):
         rj2 = 1.0 / (rho[j] * rho[j])
         for k in range(6):
             A[j, k] = stress[j, k] * rj2
-    F = np.zeros((n_owned, 3))
-    for i in range(n_owned):
-        dedt[i] = 0.0
-    for i in range(n_owned):
-        xi0 = x[i, 0]
-        xi1 = _comp(x, i, 1, dim)
-        xi2 = _comp(x, i, 2, dim)
-        vi0 = v[i, 0]
-        vi1 = _comp(v, i, 1, dim)
-        vi2 = _comp(v, i, 2, dim)
-        sxx = A[i, 0]
-        syy = A[i, 1]
-        szz = A[i, 2]
-        sxy = A[i, 3]
-        syz = A[i, 4]
-        szx = A[i, 5]
-        hi = h[i]
-        ci = c[i]
-        rhoi = rho[i]
-        mi = m[i]
-        f0 = 0.0
-        f1 = 0.0
-        f2 = 0.0
-        de = 0.0
-        for p in range(offsets[i], offsets[i + 1]):
-            j = idx[p]
-            if j <= i:
-                continue
-            dx0 = xi0 - x[j, 0]
-            dx1 = xi1 - _comp(x, j, 1, dim)
-            dx2 = xi2 - _comp(x, j, 2, dim)
-            r2 = dx0 * dx0 + dx1 * dx1 + dx2 * dx2
-            hij = pair_h(hrule, hi, h[j])
-            if r2 == 0.0 or r2 >= 4.0 * hij * hij:
-                continue
-            fw = kernel_fw(kind, dim, np.sqrt(r2), 1.0 / hij)
-            g0 = fw * dx0
-            g1 = fw * dx1
-            g2 = fw * dx2
-            dv0 = vi0 - v[j, 0]
-            dv1 = vi1 - _comp(v, j, 1, dim)
-            dv2 = vi2 - _comp(v, j, 2, dim)
-            vx = dv0 * dx0 + dv1 * dx1 + dv2 * dx2
-            pi = 0.0
-            if vx < 0.0:
-                mu = hij * vx / (r2 + 0.01 * hij * hij)
-                pi = (-alpha * 0.5 * (ci + c[j]) * mu + beta * mu * mu) / (0.5 * (rhoi + rho[j]))
-            axx = sxx + A[j, 0] - pi
-            ayy = syy + A[j, 1] - pi
-            azz = szz + A[j, 2] - pi
-            axy = sxy + A[j, 3]
-            ayz = syz + A[j, 4]
-            azx = szx + A[j, 5]
-            mm = mi * m[j]
-            p0 = mm * (axx * g0 + axy * g1 + azx * g2)
-            p1 = mm * (axy * g0 + ayy * g1 + ayz * g2)
-            p2 = mm * (azx * g0 + ayz * g1 + azz * g2)
-            hv = 0.5 * pi * (dv0 * g0 + dv1 * g1 + dv2 * g2)
-            f0 += p0
-            f1 += p1
-            f2 += p2
-            de += m[j] * hv
-            if j < n_owned:
-                F[j, 0] -= p0
-                F[j, 1] -= p1
-                F[j, 2] -= p2
-                dedt[j] += mi * hv
-        F[i, 0] += f0
-        F[i, 1] += f1
-        F[i, 2] += f2
-        dedt[i] += de
-    for i in range(n_owned):
-        for d in range(dim):
-            force[i, d] = F[i, d]
+    buf = np.zeros((nchunk, n_owned, 4))
+    size = (n_owned + nchunk - 1) // nchunk
+    for t in prange(nchunk):
+        B = buf[t]
+        for i in range(t * size, min((t + 1) * size, n_owned)):
+            xi0 = x[i, 0]
+            xi1 = _comp(x, i, 1, dim)
+            xi2 = _comp(x, i, 2, dim)
+            vi0 = v[i, 0]
+            vi1 = _comp(v, i, 1, dim)
+            vi2 = _comp(v, i, 2, dim)
+            sxx = A[i, 0]
+            syy = A[i, 1]
+            szz = A[i, 2]
+            sxy = A[i, 3]
+            syz = A[i, 4]
+            szx = A[i, 5]
+            hi = h[i]
+            ci = c[i]
+            rhoi = rho[i]
+            mi = m[i]
+            f0 = 0.0
+            f1 = 0.0
+            f2 = 0.0
+            de = 0.0
+            for p in range(offsets[i], offsets[i + 1]):
+                j = idx[p]
+                if j <= i:
+                    continue
+                dx0 = xi0 - x[j, 0]
+                dx1 = xi1 - _comp(x, j, 1, dim)
+                dx2 = xi2 - _comp(x, j, 2, dim)
+                r2 = dx0 * dx0 + dx1 * dx1 + dx2 * dx2
+                hij = pair_h(hrule, hi, h[j])
+                if r2 == 0.0 or r2 >= 4.0 * hij * hij:
+                    continue
+                fw = kernel_fw(kind, dim, np.sqrt(r2), 1.0 / hij)
+                g0 = fw * dx0
+                g1 = fw * dx1
+                g2 = fw * dx2
+                dv0 = vi0 - v[j, 0]
+                dv1 = vi1 - _comp(v, j, 1, dim)
+                dv2 = vi2 - _comp(v, j, 2, dim)
+                vx = dv0 * dx0 + dv1 * dx1 + dv2 * dx2
+                pi = 0.0
+                if vx < 0.0:
+                    mu = hij * vx / (r2 + 0.01 * hij * hij)
+                    pi = ((-alpha * 0.5 * (ci + c[j]) * mu + beta * mu * mu)
+                          / (0.5 * (rhoi + rho[j])))
+                axx = sxx + A[j, 0] - pi
+                ayy = syy + A[j, 1] - pi
+                azz = szz + A[j, 2] - pi
+                axy = sxy + A[j, 3]
+                ayz = syz + A[j, 4]
+                azx = szx + A[j, 5]
+                mm = mi * m[j]
+                p0 = mm * (axx * g0 + axy * g1 + azx * g2)
+                p1 = mm * (axy * g0 + ayy * g1 + ayz * g2)
+                p2 = mm * (azx * g0 + ayz * g1 + azz * g2)
+                hv = 0.5 * pi * (dv0 * g0 + dv1 * g1 + dv2 * g2)
+                f0 += p0
+                f1 += p1
+                f2 += p2
+                de += m[j] * hv
+                if j < n_owned:
+                    B[j, 0] -= p0
+                    B[j, 1] -= p1
+                    B[j, 2] -= p2
+                    B[j, 3] += mi * hv
+            B[i, 0] += f0
+            B[i, 1] += f1
+            B[i, 2] += f2
+            B[i, 3] += de
+    for i in prange(n_owned):
+        a0 = 0.0
+        a1 = 0.0
+        a2 = 0.0
+        a3 = 0.0
+        for t in range(nchunk):
+            a0 += buf[t, i, 0]
+            a1 += buf[t, i, 1]
+            a2 += buf[t, i, 2]
+            a3 += buf[t, i, 3]
+        force[i, 0] = a0
+        if dim > 1:
+            force[i, 1] = a1
+        if dim > 2:
+            force[i, 2] = a2
+        dedt[i] = a3

@@ -207,9 +207,9 @@ class ParticleBody:
         if not 0.0 <= float(skin) <= 1.0:
             raise ValueError(f"skin={skin!r}: must lie in [0, 1]")
         self.skin = float(skin)
-        #: ``"auto"``: pair loops evaluate each pair once on one thread (serial scatter),
-        #: from both sides on several (parallel gather); ``"once"`` / ``"gather"`` force it
-        self.pair_mode = "auto"
+        #: ``"once"`` (default): the plain pair loops evaluate each pair once and add it to
+        #: both particles; ``"gather"``: from both sides (the corrected form always does)
+        self.pair_mode = "once"
         self.variable_h = bool(variable_h)
         g = np.zeros(d)
         if gravity is not None:
@@ -545,12 +545,11 @@ class ParticleBody:
         self.n_builds += 1
 
     def _pairs_once(self) -> bool:
-        """Evaluate every pair once and scatter to both particles (serial kernels): on one
-        Numba thread with the plain gradient. With more threads the race-free gather
-        kernels (each pair evaluated from both sides) run in parallel."""
-        if self.corrected or self.pair_mode == "gather":
-            return False
-        return self.pair_mode == "once" or numba.get_num_threads() == 1
+        """Evaluate every pair once and add it to both particles (per-thread buffers
+        reduced afterwards) unless the corrected gradient is on or ``pair_mode`` is
+        ``"gather"`` (each pair evaluated from both sides, each row written by one
+        thread)."""
+        return not self.corrected and self.pair_mode != "gather"
 
     def _ensure_neighbours(self, x: np.ndarray) -> None:
         """Build the Verlet neighbour list at ``x`` unless the last one is still valid."""
@@ -632,7 +631,8 @@ class ParticleBody:
             drho = np.empty(n)
             if self._pairs_once():
                 K.strain_rate_pairs(xa, va, ma, ra, ha, nl.offsets, nl.indices, n, d,
-                                    self._kind, self._hrule, self.L, drho)
+                                    self._kind, self._hrule, numba.get_num_threads(), self.L,
+                                    drho)
             else:
                 K.strain_rate(xa, va, ma, ra, ha, nl.offsets, nl.indices, n, d, self._kind,
                               self._hrule, self.corrected, self.C, self.L, drho)
@@ -691,7 +691,8 @@ class ParticleBody:
             if self._pairs_once():
                 K.momentum_pairs(xa, va, ma, ra, ha, ca, self._all_stress(), nl.offsets,
                                  nl.indices, n, d, self._kind, self._hrule, self.alpha,
-                                 self.beta, self.force, self.dedt_visc)
+                                 self.beta, numba.get_num_threads(), self.force,
+                                 self.dedt_visc)
             else:
                 K.momentum(xa, va, ma, ra, ha, ca, self._all_stress(), nl.offsets,
                            nl.indices, n, d, self._kind, self._hrule, self.alpha, self.beta,
