@@ -43,12 +43,13 @@
 # 10% of the peak, and the width at half the peak) go to `results.json`.
 #
 # Run: `python demos/cylinder_water_impact.py` (full resolution, 10.6 m/s, 40 ms);
-# `--quick` (spacing 3 cm, 15 ms: a smoke run, not converged); `--speed 3.3` etc. Output in
+# `--quick` (spacing 3.5 cm, 6 ms: a smoke run, far from converged); `--speed 3.3` etc. Output in
 # `demos/out/cylinder_water_impact/`.
 
 # +
 import argparse
 import json
+import logging
 import time
 from pathlib import Path
 
@@ -68,15 +69,18 @@ parser.add_argument("--alpha", type=float, default=0.02, help="SPH artificial vi
 parser.add_argument("--out", default=None)
 args, _ = parser.parse_known_args()
 comm = MPI.COMM_WORLD
+_log = logging.getLogger("fenics_sph")
+_log.setLevel(logging.INFO)
+_log.addHandler(logging.StreamHandler())
 out = Path(args.out or Path(__file__).parent / "out" / "cylinder_water_impact")
 quick = args.quick
 measured = {10.6: (81.0, 82.9), 7.8: (41.1, 41.5), 3.3: (20.2, 22.8)}
 thesis = {10.6: (83.5, 84.0), 7.8: (61.5, 62.3), 3.3: (19.1, 20.5)}
 
 R, L_half, M = 0.121, 0.5, 20.0 / 4.0
-dp = args.spacing or (0.03 if quick else 0.015)
+dp = args.spacing or (0.035 if quick else 0.015)
 h = dp * 1.7 / 1.5
-t_end = args.t_end or (0.015 if quick else 0.040)
+t_end = args.t_end or (0.006 if quick else 0.040)
 V0, g = args.speed, 9.81
 W, D, Lw = 0.25, 0.30, 0.60
 water_mat = fs.materials.Fluid(1000.0, fs.materials.MieGruneisen.water())
@@ -86,6 +90,9 @@ rho0, C0 = 1000.0, water_mat.eos.C
 # The water block and its planes.
 
 # +
+# the block's sides are whole multiples of dp, so that the walls lie dp/2 beyond the outer
+# particles (their ghost images then sit dp from them)
+W, D, Lw = (max(round(s / dp), 1) * dp for s in (W, D, Lw))
 water = fs.particles.ParticleBody.box([0.0, -D, 0.0], [W, 0.0, Lw], dp, material=water_mat,
                                       h_factor=h / dp, name="water", alpha=args.alpha, beta=0.0)
 for point, normal in (([0, 0, 0], [1, 0, 0]), ([0, 0, 0], [0, 0, 1]),
@@ -106,7 +113,8 @@ dphi = 0.5 * np.pi / n_phi
 n_band = int(np.ceil(2.0 * h / dp))
 phis = (np.arange(-n_band, n_phi) + 0.5) * dphi
 zs = (np.arange(-n_band, int(round(L_half / dp))) + 0.5) * dp
-y_c = R + 0.1 * dp                      # cylinder axis height at t = 0
+y_top = float(water.x[:, 1].max())      # the top particles, dp/2 below the surface y = 0
+y_c = y_top + 0.5 * dp + R + 0.1 * dp     # cylinder axis height at t = 0
 P, Z = np.meshgrid(phis, zs, indexing="ij")
 curved = np.stack([r_p * np.sin(P).ravel(), y_c - r_p * np.cos(P).ravel(), Z.ravel()], 1)
 gx = (np.arange(-n_band, int(np.ceil(R / dp))) + 0.5) * dp
@@ -141,7 +149,7 @@ def record(s):
 
 sim.add_hook(record)
 wall = time.perf_counter()
-sim.run(t_end)
+sim.run(t_end, progress=30.0)
 wall = time.perf_counter() - wall
 e = sim.energies()
 t = np.array(hist["t"])
