@@ -127,3 +127,56 @@ def test_unwritable_checkpoint_path_fails_before_the_run(comm, tmp_path_factory)
     assert sim.step_count == 0
     with pytest.raises(ValueError, match="every="):
         fs.io.Checkpoint(d / "x.h5", every=0.0)
+
+
+def _contact_case(comm):
+    """An FE bar hitting a block of particles (contact potential, persistency)."""
+    import fenics_sph.coupling
+    import fenics_sph.particles  # noqa: F401
+
+    mesh = _compat.create_rectangle(comm, [[0.0, 0.0], [0.04, 0.02]], [4, 2],
+                                    "quadrilateral")
+    bar = fs.explicit.ExplicitBody(mesh, fs.materials.LinearElastic(E=1e8, nu=0.3,
+                                                                    rho=1000.0), name="bar")
+    bar.initial_velocity((50.0, 0.0))
+    eos = fs.materials.Murnaghan(1000.0, 1000.0 * 20.0 ** 2 / 7.0, 7.0)
+    water = fs.particles.ParticleBody.box([0.045, 0.0], [0.075, 0.02], 0.005,
+                                          material=fs.materials.Fluid(1000.0, eos),
+                                          name="water", comm=comm)
+    contact = fs.coupling.ContactPotential(K=1e6, n=4, persistency=True)
+    return fs.Simulation([bar, water], contact=contact)
+
+
+@pytest.mark.mpi
+def test_restart_with_contact_continues_bitwise(comm, tmp_path_factory):
+    """The contact operator's state (work, previous forces, resultants) is checkpointed
+    too: with contact active, restart == straight run, bodies and energies."""
+    d = _tmp(comm, tmp_path_factory, "ck_contact")
+    n = 60
+    ref = _contact_case(comm)
+    for _ in range(2 * n):
+        ref.step()
+    assert ref.contact.active_pairs > 0 or ref.contact.work != 0.0
+    sim = _contact_case(comm)
+    for _ in range(n):
+        sim.step()
+    sim.checkpoint(d / "c.h5")
+    new = _contact_case(comm)
+    new.restart(d / "c.h5")
+    for _ in range(n):
+        new.step()
+    for a, b in zip(ref.bodies, new.bodies):
+        sa, sb = (ckmod_split(x) for x in (a, b))
+        same = sa.keys() == sb.keys() and all(sa[k].tobytes() == sb[k].tobytes() for k in sa)
+        assert comm.allreduce(not same, op=MPI.LOR) is False, a.name
+    assert ref.energies() == new.energies()
+    assert ref.dt_history == new.dt_history
+    with pytest.raises(ValueError, match="has a contact operator, the simulation none"):
+        fs.Simulation(_contact_case(comm).bodies).restart(d / "c.h5")
+
+
+def ckmod_split(body):
+    from fenics_sph.io import checkpoint as ck
+
+    arrays, _ = ck._split(ck.body_state(body))
+    return arrays

@@ -46,6 +46,8 @@ __all__ = [
     "CHECKPOINT_VERSION",
     "Checkpoint",
     "body_state",
+    "contact_state",
+    "set_contact_state",
     "read_checkpoint",
     "restart",
     "set_body_state",
@@ -61,9 +63,7 @@ _FORMAT = "fenics_sph-checkpoint"
 # the tests set it to sleep there and SIGKILL the writer.
 _WRITE_HOOK = None
 
-# attributes of a particle body without get_state that hold scalars the next step reads
-_PARTICLE_SCALARS = ("t", "step", "external_work", "viscous_work", "damping_work",
-                     "n_builds", "_initialized")
+_SCALAR_TYPES = (bool, int, float, np.bool_, np.integer, np.floating)
 
 
 def _package_version() -> str:
@@ -77,31 +77,39 @@ def _package_version() -> str:
 # ----------------------------------------------------------------------------------------
 # the state of one body
 # ----------------------------------------------------------------------------------------
+def _state_arrays(st) -> dict:
+    if hasattr(st, "arrays"):
+        return st.arrays()
+    return {k: v for k, v in vars(st).items() if isinstance(v, np.ndarray)}
+
+
 def body_state(body) -> dict:
     """Everything the next step of ``body`` depends on, as a nested dict of this rank's
-    arrays and scalars: ``body.get_state()`` where the body has it, else (particle bodies)
-    every numpy array attribute, the material state, the neighbour list and the scalars."""
+    arrays and scalars: ``body.get_state()`` where the body has it, else (particle and rigid
+    bodies today) every numpy array and plain scalar attribute, the arrays of ``state``,
+    the neighbour list (``nlist``) and which attributes are ``None``."""
     if hasattr(body, "get_state"):
         return body.get_state()
     d: dict = {"attr": {}, "state": {}}
-    none_attrs = []
+    none_attrs, sc = [], {}
     for k, v in vars(body).items():
         if isinstance(v, np.ndarray):
             d["attr"][k] = np.array(v, copy=True)
-        elif v is None and k.startswith("_") and k.endswith("_build"):
+        elif isinstance(v, _SCALAR_TYPES):
+            sc[k] = v
+        elif v is None:
             none_attrs.append(k)
     st = getattr(body, "state", None)
     if st is not None:
-        for k, v in st.arrays().items():
+        for k, v in _state_arrays(st).items():
             d["state"][k] = np.array(v, copy=True)
     nl = getattr(body, "nlist", None)
-    sc = {k: getattr(body, k) for k in _PARTICLE_SCALARS if hasattr(body, k)}
     sc["has_nlist"] = nl is not None
     sc["none_attrs"] = none_attrs
     if nl is not None:
         d["nlist"] = {"offsets": np.array(nl.offsets, copy=True),
                       "indices": np.array(nl.indices, copy=True)}
-    d["scalars"] = sc
+    d["scalars"] = {"attrs": sc}
     return d
 
 
@@ -120,18 +128,20 @@ def set_body_state(body, d: dict) -> None:
                                  f"{arr.shape}, the body {cur.shape} (another body?)")
             setattr(body, k, np.array(arr, copy=True))
     st = getattr(body, "state", None)
+    cur_state = _state_arrays(st) if st is not None else {}
     for k, arr in d.get("state", {}).items():
-        cur = getattr(st, k)
+        cur = cur_state[k]
         if cur.shape != arr.shape:
             raise ValueError(f"body {body.name!r}: checkpoint state {k!r} has shape "
                              f"{arr.shape}, the body {cur.shape} (another body?)")
         cur[...] = arr
-    sc = d["scalars"]
-    for k in _PARTICLE_SCALARS:
-        if k in sc:
-            setattr(body, k, sc[k])
+    sc = d["scalars"]["attrs"]
+    for k, v in sc.items():
+        if k not in ("has_nlist", "none_attrs"):
+            setattr(body, k, v)
     for k in sc.get("none_attrs", []):
-        setattr(body, k, None)
+        if k != "nlist":
+            setattr(body, k, None)
     if sc.get("has_nlist"):
         nl = getattr(body, "nlist", None)
         if nl is not None:
@@ -140,8 +150,77 @@ def set_body_state(body, d: dict) -> None:
             from fenics_sph.particles.kernels import NeighbourList as cls
         body.nlist = cls(np.array(d["nlist"]["offsets"], copy=True),
                          np.array(d["nlist"]["indices"], copy=True))
-    else:
+    elif hasattr(body, "nlist"):
         body.nlist = None
+
+
+# ----------------------------------------------------------------------------------------
+# the state of a contact operator without get_state: its plain attributes
+# ----------------------------------------------------------------------------------------
+def _is_plain(v, depth=0) -> bool:
+    if depth > 4:
+        return False
+    if v is None or isinstance(v, (str, np.ndarray) + _SCALAR_TYPES):
+        return True
+    if isinstance(v, (tuple, list)):
+        return all(_is_plain(x, depth + 1) for x in v)
+    if isinstance(v, dict):
+        return all(_is_plain(k, depth + 1) and _is_plain(x, depth + 1) for k, x in v.items())
+    return False
+
+
+def _encode(v, arrays: dict):
+    """A JSON-able image of a plain value; its arrays go to ``arrays`` as ``a0, a1, ...``."""
+    if isinstance(v, np.ndarray):
+        key = f"a{len(arrays)}"
+        arrays[key] = v
+        return {"__array__": key}
+    if isinstance(v, tuple):
+        return {"__tuple__": [_encode(x, arrays) for x in v]}
+    if isinstance(v, list):
+        return [_encode(x, arrays) for x in v]
+    if isinstance(v, dict):
+        return {"__items__": [[_encode(k, arrays), _encode(x, arrays)] for k, x in v.items()]}
+    if isinstance(v, (np.bool_, np.integer, np.floating)):
+        return v.item()
+    return v
+
+
+def _decode(js, arrays: dict):
+    if isinstance(js, dict):
+        if "__array__" in js:
+            return np.array(arrays[js["__array__"]], copy=True)
+        if "__tuple__" in js:
+            return tuple(_decode(x, arrays) for x in js["__tuple__"])
+        return {_hashable(_decode(k, arrays)): _decode(x, arrays) for k, x in js["__items__"]}
+    if isinstance(js, list):
+        return [_decode(x, arrays) for x in js]
+    return js
+
+
+def _hashable(k):
+    return tuple(_hashable(x) for x in k) if isinstance(k, list) else k
+
+
+def contact_state(contact) -> dict:
+    """The state of a contact operator: ``get_state()`` if it has one, else every
+    attribute made of plain values (numbers, strings, arrays, and tuples, lists, dicts of
+    them): accumulated work and energy, the previous step's forces, the resultants."""
+    if hasattr(contact, "get_state"):
+        return contact.get_state()
+    arrays: dict = {}
+    plain = {k: v for k, v in vars(contact).items() if _is_plain(v)}
+    js = _encode(plain, arrays)
+    return {"arrays": arrays, "scalars": {"plain": json.dumps(js)}}
+
+
+def set_contact_state(contact, d: dict) -> None:
+    if hasattr(contact, "set_state"):
+        contact.set_state(d)
+        return
+    plain = _decode(json.loads(d["scalars"]["plain"]), d.get("arrays", {}))
+    for k, v in plain.items():
+        setattr(contact, k, v)
 
 
 def _split(d: dict, prefix: str = ""):
@@ -227,6 +306,14 @@ def write_checkpoint(sim, path: str | os.PathLike) -> Path:
                 arrays, scalars = _split(st)
                 if hasattr(b, "mesh"):   # to check a restart has the same mesh
                     arrays["_check/geometry"] = np.asarray(b.mesh.geometry.x)
+                for key in sorted(arrays):
+                    write_rank_slices(g, key, arrays[key], comm)
+                g.attrs["scalars"] = json.dumps([json.loads(s) for s in
+                                                 comm.allgather(to_json(scalars))])
+            if sim.contact is not None:
+                g = f.create_group("contact")
+                g.attrs["type"] = type(sim.contact).__name__
+                arrays, scalars = _split(contact_state(sim.contact))
                 for key in sorted(arrays):
                     write_rank_slices(g, key, arrays[key], comm)
                 g.attrs["scalars"] = json.dumps([json.loads(s) for s in
@@ -321,13 +408,22 @@ def read_checkpoint(path: str | os.PathLike, sim) -> dict:
             arrays = _read_group_arrays(g, comm)
             scalars = json.loads(g.attrs["scalars"])[comm.rank]
             bodies.append(_nest(arrays, scalars))
+        contact = None
+        if ("contact" in f) != (sim.contact is not None):
+            raise ValueError(f"checkpoint {str(path)!r}: "
+                             + ("has a contact operator, the simulation none" if "contact" in f
+                                else "has no contact state, the simulation a contact operator"))
+        if "contact" in f:
+            g = f["contact"]
+            contact = _nest(_read_group_arrays(g, comm),
+                            json.loads(g.attrs["scalars"])[comm.rank])
         outputs = {}
         if "outputs" in f:
             for k, g in f["outputs"].items():
                 arrays = _read_group_arrays(g, comm, replicated=True)
                 scalars = json.loads(g.attrs["scalars"])
                 outputs[int(k)] = (g.attrs["type"], _nest(arrays, scalars))
-    return {"simulation": simstate, "bodies": bodies, "outputs": outputs}
+    return {"simulation": simstate, "bodies": bodies, "outputs": outputs, "contact": contact}
 
 
 def restart(sim, path: str | os.PathLike) -> None:
@@ -358,6 +454,8 @@ def restart(sim, path: str | os.PathLike) -> None:
                 err = (f"checkpoint {str(path)!r}: body {b.name!r}: the mesh geometry differs "
                        "from the checkpoint's (another mesh, or another partition)")
         collective_error(sim.comm, err, ValueError)
+    if ck["contact"] is not None:
+        set_contact_state(sim.contact, ck["contact"])
     sim.set_state(ck["simulation"])
     for i, w in enumerate(sim._outputs):
         if not hasattr(w, "set_state"):
