@@ -158,8 +158,14 @@ def test_restart_with_contact_continues_bitwise(comm, tmp_path_factory):
         ref.step()
     assert ref.contact.active_pairs > 0 or ref.contact.work != 0.0
     sim = _contact_case(comm)
+    force = fs.io.Probe(sim.bodies[0], None, "contact_force", other=sim.bodies[1])
+    sim.history(force)
     for _ in range(n):
         sim.step()
+    res = sim.contact.resultants[("bar", "water")]
+    assert np.array_equal(force.values[-1], res) and force.units == "N"
+    assert force.columns == ["F_x", "F_y"] and np.all(force.values[0] == 0.0)
+    assert force.values[:, 0].min() < 0.0     # the water pushes the bar back
     sim.checkpoint(d / "c.h5")
     new = _contact_case(comm)
     new.restart(d / "c.h5")

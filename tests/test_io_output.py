@@ -265,7 +265,7 @@ def test_probe_bad_input(comm):
         sim.run(1e-5)
     sim, bar, water = _case(comm)
     sim.history(fs.io.Probe(bar, None, "contact_force", other=water))
-    with pytest.raises(ValueError, match="contact is not built yet"):
+    with pytest.raises(ValueError, match="'contact_force' needs a contact operator"):
         sim.run(1e-5)
 
 

@@ -14,11 +14,10 @@ Quantities:
 * ``"rigid_acceleration"`` (m/s^2): the mass-weighted mean acceleration
   ``sum m_i a_i / sum m_i`` of the body (the acceleration of its centre of mass);
 * ``"energies"`` (J): every entry of :meth:`Simulation.energies` (pass ``body=None``);
-* ``"contact_force"`` (N): the resultant contact force between two bodies, once the
-  coupling exists (issue: contact). The hook is :meth:`Probe.contact_force`: it asks the
-  simulation's contact operator for ``resultant_force(body_a, body_b)`` (a vector of gdim
-  components, global, collective); a ValueError before the run says so while the
-  operator lacks it.
+* ``"contact_force"`` (N): the resultant contact force that body ``other`` exerts on
+  ``body`` (:meth:`Probe.contact_force`: the contact operator's
+  ``resultant_force(body, other)`` if it has one, else its ``resultants`` of the last
+  force evaluation); a ValueError before the run without a contact operator.
 
 The central-difference velocity is ``v^(n+1/2)`` (half a step behind the displacement
 ``u^(n+1)`` and ahead of the acceleration ``a^n``); a sample records the arrays as they
@@ -80,7 +79,7 @@ class Probe:
             with a point: the first body the point lies in.
         point: the point, m (for the point quantities), gdim or 3 coordinates.
         quantity: ``"displacement"``, ``"velocity"``, ``"acceleration"``,
-            ``"rigid_acceleration"``, ``"energies"`` (or ``"contact_force"``, later).
+            ``"rigid_acceleration"``, ``"energies"``, ``"contact_force"``.
         every: sampling interval of simulated time, s (> 0); ``None`` samples every step.
         path: output prefix for ``save()``/``close()`` (``{path}.csv``, ``{path}.h5``);
             checked writable before the run starts.
@@ -153,10 +152,13 @@ class Probe:
             self.columns = list(sim.energies().keys())
         elif q == "contact_force":
             c = sim.contact
-            if c is None or not hasattr(c, "resultant_force"):
+            if c is None:
                 raise ValueError(f"Probe {self.name!r}: 'contact_force' needs a contact "
-                                 "operator with resultant_force(body_a, body_b); the "
-                                 "simulation has none (contact is not built yet)")
+                                 "operator (Simulation(..., contact=...)); the simulation "
+                                 "has none")
+            if all(b is not self.other for b in sim.bodies):
+                raise ValueError(f"Probe {self.name!r}: body {self.other.name!r} (other) is "
+                                 "not in the simulation")
             self.columns = [f"F_{_AXES[c]}" for c in range(self._gdim())]
 
     def _locate_any(self, sim) -> None:
@@ -264,9 +266,18 @@ class Probe:
         return self.contact_force(sim)
 
     def contact_force(self, sim) -> np.ndarray:
-        """The hook of ``"contact_force"``: the resultant force (N) of ``body`` on ``other``
-        from the contact operator's ``resultant_force(body_a, body_b)`` (collective)."""
-        return np.asarray(sim.contact.resultant_force(self.body, self.other), dtype=float)
+        """The hook of ``"contact_force"``: the resultant contact force (N) that ``other``
+        exerts on ``body``, from the contact operator's ``resultant_force(body, other)``
+        if it has one, else its ``resultants[(body.name, other.name)]`` of the last force
+        evaluation (zero before the first step; global, the same on every rank)."""
+        c = sim.contact
+        if hasattr(c, "resultant_force"):
+            return np.asarray(c.resultant_force(self.body, self.other), dtype=float)
+        res = getattr(c, "resultants", None) or {}
+        f = res.get((self.body.name, self.other.name))
+        if f is None:
+            return np.zeros(self._gdim())
+        return np.asarray(f, dtype=float).copy()
 
     def maybe_write(self, sim) -> None:
         if self.every is None or sim.t >= self._next * (1.0 - 1e-12):
