@@ -218,17 +218,21 @@ def test_nan_force_stops_the_run():
         sim.step()
 
 
-def test_pair_once_kernels_equal_gather_kernels():
-    """The serial kernels that evaluate each pair once give the gather kernels' sums."""
+@pytest.mark.parametrize("dim", [1, 2, 3])
+def test_pair_once_kernels_equal_gather_kernels(dim):
+    """The kernels that evaluate each pair once give the gather kernels' sums."""
     out = {}
+    upper = [0.2, 0.1, 0.05][:dim]
     for mode in ("once", "gather"):
-        body = ParticleBody.box([0, 0], [0.2, 0.1], 0.01, material=_water(), variable_h=True)
+        body = ParticleBody.box([0] * dim, upper, 0.01, variable_h=True,
+                                material=fm.LinearElastic(1e9, 0.3, 1000.0))
         body.pair_mode = mode
         rng2 = np.random.default_rng(8)
         body.x += 0.002 * rng2.uniform(-1, 1, body.x.shape)
         body.v[:] = rng2.standard_normal(body.v.shape)
         body.h *= 1.0 + 0.2 * rng2.random(body.n_owned)
-        body.symmetry_plane([0.0, 0.0], [0.0, 1.0])
+        body.state.stress[:] = 1e6 * rng2.standard_normal(body.state.stress.shape)
+        body.symmetry_plane([0.0] * dim, [0.0] * (dim - 1) + [1.0])
         body.initialize(0.0)
         body.update_state(1e-5)
         body.compute_forces(0.0)
