@@ -96,6 +96,11 @@ def test_box_and_from_mesh_constructors(tmp_path):
     assert mb.dim == 2 and mb.n_owned == nx * ny
     assert np.isclose(mb.m.sum(), 1000.0 * 2.0)
     assert np.allclose(np.sort(mb.x[:, 0]), np.repeat([0.25, 0.75, 1.25, 1.75], 2))
+    # the same as a gmsh file
+    msh = tmp_path / "rect.msh"
+    mesh.write(msh, file_format="gmsh22", binary=False)
+    gb = ParticleBody.from_mesh(str(msh), material=_water())
+    assert gb.n_owned == nx * ny and np.isclose(gb.m.sum(), 2000.0)
     # tetrahedra of a unit cube (a hexahedron split in six)
     cube = np.array([[0, 0, 0], [1, 0, 0], [1, 1, 0], [0, 1, 0],
                      [0, 0, 1], [1, 0, 1], [1, 1, 1], [0, 1, 1]], dtype=float)
