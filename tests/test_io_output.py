@@ -314,3 +314,35 @@ def test_energies_probe_header_json_safe(tmp_path):
     head = [ln for ln in csv_path.read_text().splitlines() if ln.startswith("# ")]
     assert head[0] == "# name: all.energies" and "# units: J" in head
     json.dumps(pr.get_state()["scalars"])
+
+
+@pytest.mark.mpi
+def test_partitioned_particles_are_written_slice_by_slice(comm, tmp_path_factory):
+    """A particle body that partitions its particles (``distributed = True``): every rank
+    writes its own rows of one dataset, in rank order, collectively."""
+    d = _tmp(comm, tmp_path_factory, "xdmf_dist")
+    eos = fs.materials.Murnaghan(1000.0, 1000.0 * 20.0 ** 2 / 7.0, 7.0)
+    x = np.array([[0.01 * i, 0.01 * j] for i in range(6) for j in range(4)])
+    mine = np.array_split(np.arange(len(x)), comm.size)[comm.rank]
+    body = fs.particles.ParticleBody(x[mine], masses=0.1, h=0.013, spacing=0.01,
+                                     material=fs.materials.Fluid(1000.0, eos), comm=comm,
+                                     name="part")
+    body.distributed = True
+    body.state.rho[:] = 1000.0 + mine          # a value that tells the particles apart
+    ps = fs.io.ParticleSeries(body, 3, d / "run", comm)
+    ps.create()
+    ps.write(0.5)
+    comm.barrier()
+    with h5py.File(d / "run_part.h5", "r") as f:
+        g = f["Step0"]
+        ok = (g["position"].shape == (len(x), 3)
+              and np.array_equal(g["position"][:, :2], x)
+              and np.array_equal(g["density"][...], 1000.0 + np.arange(len(x)))
+              and np.array_equal(g["connectivity"][...], np.arange(len(x)))
+              and np.all(g["body_id"][...] == 3))
+    assert _all_true(comm, ok)
+    with meshio.xdmf.TimeSeriesReader(str(d / "run_part.xdmf")) as r:
+        points, _ = r.read_points_cells()
+        t, pd, _ = r.read_data(0)
+    assert points.shape == (len(x), 3) and t == 0.5
+    assert np.array_equal(pd["density"], 1000.0 + np.arange(len(x)))
