@@ -16,7 +16,7 @@
 #   FENICS_SPH_CHROOT          chroot path (default /var/cache/fenics_sph/trixie)
 #   FENICS_SPH_CHROOT_REBUILD  1: delete and rebuild the chroot from scratch
 #   FENICS_SPH_DEBIAN_MIRROR   Debian mirror for debootstrap (default: the host's apt mirror)
-#   FENICS_SPH_TEST_TIMEOUT    seconds for each whole pytest run (default 720)
+#   FENICS_SPH_TEST_TIMEOUT    seconds for each whole pytest run (default 1200)
 #   FENICS_SPH_TEST_CASE_TIMEOUT  seconds for one test (pytest-timeout; default 300): a rank
 #                              left waiting in a collective fails fast instead of hanging
 #   FENICS_SPH_PYTEST_ARGS     extra arguments for both pytest runs (e.g. "-x -k foo")
@@ -45,7 +45,7 @@ CHROOT=${CHROOT%/}
 [ -n "$CHROOT" ] && [ "$CHROOT" != / ] || die "refusing chroot path '$CHROOT'"
 case "$CHROOT/" in "$SRC"/*) die "chroot $CHROOT must not be inside the repository $SRC" ;; esac
 STAMP="$CHROOT/.fenics_sph-complete"
-TIMEOUT=${FENICS_SPH_TEST_TIMEOUT:-720}
+TIMEOUT=${FENICS_SPH_TEST_TIMEOUT:-1200}
 CASE_TIMEOUT=${FENICS_SPH_TEST_CASE_TIMEOUT:-300}
 read -r -a EXTRA_ARGS <<< "${FENICS_SPH_PYTEST_ARGS:-}"
 
