@@ -186,3 +186,71 @@ def ckmod_split(body):
 
     arrays, _ = ck._split(ck.body_state(body))
     return arrays
+
+
+@pytest.mark.mpi
+def test_a_failing_checkpoint_write_keeps_the_previous_one(comm, tmp_path_factory):
+    """An error while writing (disk full, ...) is raised on every rank; the previous
+    checkpoint stays as it was and restarts."""
+    from fenics_sph.io import checkpoint as ck
+
+    d = _tmp(comm, tmp_path_factory, "ck_fail")
+    sim = fs.Simulation([_bar(comm)])
+    for _ in range(3):
+        sim.step()
+    sim.checkpoint(d / "c.h5")
+    sim.step()
+
+    def fail(f):
+        if comm.rank == comm.size - 1:
+            raise OSError(28, "No space left on device")
+
+    ck._WRITE_HOOK = fail
+    try:
+        with pytest.raises(OSError, match="writing the checkpoint .* No space left"):
+            sim.checkpoint(d / "c.h5")
+    finally:
+        ck._WRITE_HOOK = None
+    again = fs.Simulation([_bar(comm)])
+    again.restart(d / "c.h5")
+    assert again.step_count == 3
+
+
+@pytest.mark.mpi
+def test_restart_appends_to_the_outputs_or_starts_new_files(comm, tmp_path_factory):
+    """After a restart the XDMF series go on in the same files, without the output times
+    written after the checkpoint; a file that can no longer be read is left alone and the
+    series continues in a new one."""
+    d = _tmp(comm, tmp_path_factory, "ck_xdmf")
+
+    def build():
+        s = fs.Simulation([_bar(comm)])
+        s.output(fs.io.XDMF(d / "out", every=None))
+        return s
+
+    sim = build()
+    for _ in range(4):
+        sim.step()
+    sim.checkpoint(d / "c.h5")
+    for _ in range(2):
+        sim.step()                    # outputs after the checkpoint: removed by a restart
+    sim.close()
+    new = build()
+    new.restart(d / "c.h5")
+    for _ in range(3):
+        new.step()
+    new.close()
+    comm.barrier()
+    with h5py.File(d / "out_bar.h5", "r") as f:
+        assert len(f["Function/velocity"]) == 1 + 4 + 3
+    # unreadable: a new file continues the series
+    if comm.rank == 0:
+        (d / "out_bar.h5").write_bytes(b"garbage")
+    comm.barrier()
+    new = build()
+    new.restart(d / "c.h5")
+    new.step()
+    new.close()
+    comm.barrier()
+    with h5py.File(d / "out_restart4_bar.h5", "r") as f:
+        assert len(f["Function/velocity"]) == 1
