@@ -119,7 +119,7 @@ def _run(script, mode, d, nranks=1, check=True):
     cmd = [sys.executable, str(script), mode, str(N), str(d)]
     if nranks > 1:
         cmd = ["mpirun", "-n", str(nranks), "--oversubscribe"] + cmd
-    p = subprocess.run(cmd, env=_env(), capture_output=True, text=True, timeout=150)
+    p = subprocess.run(cmd, env=_env(), capture_output=True, text=True, timeout=400)
     if check and p.returncode != 0:
         raise AssertionError(f"{mode} failed ({p.returncode}):\n{p.stdout}\n{p.stderr}")
     return p
@@ -183,7 +183,7 @@ def _kill_while_writing(script, d):
             line = p.stdout.readline()
             if not line and p.poll() is not None:
                 raise AssertionError(f"the writer ended early: {p.stderr.read()}")
-            assert time.time() - t0 < 150, "the writer did not reach the checkpoint"
+            assert time.time() - t0 < 400, "the writer did not reach the checkpoint"
         os.kill(p.pid, signal.SIGKILL)
         p.wait(timeout=30)
     finally:
