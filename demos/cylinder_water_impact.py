@@ -72,6 +72,7 @@ comm = MPI.COMM_WORLD
 _log = logging.getLogger("fenics_sph")
 _log.setLevel(logging.INFO)
 _log.addHandler(logging.StreamHandler())
+_log.propagate = False
 out = Path(args.out or Path(__file__).parent / "out" / "cylinder_water_impact")
 quick = args.quick
 measured = {10.6: (81.0, 82.9), 7.8: (41.1, 41.5), 3.3: (20.2, 22.8)}
