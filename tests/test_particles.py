@@ -236,7 +236,8 @@ def test_pair_once_kernels_equal_gather_kernels(dim):
         body.initialize(0.0)
         body.update_state(1e-5)
         body.compute_forces(0.0)
-        out[mode] = (body.force.copy(), body.L.copy(), body.density.copy(),
+        out[mode] = (body.force.copy(), body.L.copy(), body.D.copy(), body.W.copy(),
+                     body.density.copy(),
                      body.dedt_visc.copy())
         assert body.n_ghosts > 0
     for a, b in zip(out["once"], out["gather"]):

@@ -1042,8 +1042,9 @@ def critical_dt(h, c, v, a, n_owned, dim, courant):
 # ---------------------------------------------------------------------------------------
 @njit(cache=True, parallel=True)
 def strain_rate_pairs(x, v, m, rho, h, offsets, idx, n_owned, dim, kind, hrule, nchunk, L,
-                      drho):
-    r""":func:`strain_rate` (plain gradient) evaluating each pair once.
+                      drho, D, W):
+    r""":func:`strain_rate` (plain gradient) evaluating each pair once, and the split
+    ``D = (L + L^T)/2``, ``W = (L - L^T)/2`` (Eq. 2.152).
 
     For a pair of owned particles ``i < j`` the kernel gradient is computed once and both
     rows are updated (:math:`\nabla_j W_{ji} = -\nabla_i W_{ij}`); a ghost neighbour only
@@ -1068,6 +1069,8 @@ def strain_rate_pairs(x, v, m, rho, h, offsets, idx, n_owned, dim, kind, hrule, 
             hi = h[i]
             Vi = V[i]
             mi = m[i]
+            l00 = l01 = l02 = l10 = l11 = l12 = l20 = l21 = l22 = 0.0
+            dr = 0.0
             for p in range(offsets[i], offsets[i + 1]):
                 j = idx[p]
                 if j <= i:
@@ -1087,23 +1090,27 @@ def strain_rate_pairs(x, v, m, rho, h, offsets, idx, n_owned, dim, kind, hrule, 
                 dv1 = _comp(v, j, 1, dim) - vi1
                 dv2 = _comp(v, j, 2, dim) - vi2
                 vg = dv0 * g0 + dv1 * g1 + dv2 * g2
+                t00 = dv0 * g0
+                t01 = dv0 * g1
+                t10 = dv1 * g0
+                t11 = dv1 * g1
                 Vj = V[j]
-                B[i, 0] += Vj * dv0 * g0
-                B[i, 1] += Vj * dv0 * g1
-                B[i, 3] += Vj * dv1 * g0
-                B[i, 4] += Vj * dv1 * g1
-                B[i, 9] -= m[j] * vg
+                l00 += Vj * t00
+                l01 += Vj * t01
+                l10 += Vj * t10
+                l11 += Vj * t11
+                dr -= m[j] * vg
                 if dim > 2:
-                    B[i, 2] += Vj * dv0 * g2
-                    B[i, 5] += Vj * dv1 * g2
-                    B[i, 6] += Vj * dv2 * g0
-                    B[i, 7] += Vj * dv2 * g1
-                    B[i, 8] += Vj * dv2 * g2
+                    l02 += Vj * dv0 * g2
+                    l12 += Vj * dv1 * g2
+                    l20 += Vj * dv2 * g0
+                    l21 += Vj * dv2 * g1
+                    l22 += Vj * dv2 * g2
                 if j < n_owned:
-                    B[j, 0] += Vi * dv0 * g0
-                    B[j, 1] += Vi * dv0 * g1
-                    B[j, 3] += Vi * dv1 * g0
-                    B[j, 4] += Vi * dv1 * g1
+                    B[j, 0] += Vi * t00
+                    B[j, 1] += Vi * t01
+                    B[j, 3] += Vi * t10
+                    B[j, 4] += Vi * t11
                     B[j, 9] -= mi * vg
                     if dim > 2:
                         B[j, 2] += Vi * dv0 * g2
@@ -1111,6 +1118,16 @@ def strain_rate_pairs(x, v, m, rho, h, offsets, idx, n_owned, dim, kind, hrule, 
                         B[j, 6] += Vi * dv2 * g0
                         B[j, 7] += Vi * dv2 * g1
                         B[j, 8] += Vi * dv2 * g2
+            B[i, 0] += l00
+            B[i, 1] += l01
+            B[i, 2] += l02
+            B[i, 3] += l10
+            B[i, 4] += l11
+            B[i, 5] += l12
+            B[i, 6] += l20
+            B[i, 7] += l21
+            B[i, 8] += l22
+            B[i, 9] += dr
     for i in prange(n_owned):
         acc = np.zeros(10)
         for t in range(nchunk):
@@ -1119,6 +1136,10 @@ def strain_rate_pairs(x, v, m, rho, h, offsets, idx, n_owned, dim, kind, hrule, 
         for a in range(3):
             for b in range(3):
                 L[i, a, b] = acc[3 * a + b]
+        for a in range(3):
+            for b in range(3):
+                D[i, a, b] = 0.5 * (acc[3 * a + b] + acc[3 * b + a])
+                W[i, a, b] = 0.5 * (acc[3 * a + b] - acc[3 * b + a])
         drho[i] = acc[9]
 
 

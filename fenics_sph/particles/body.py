@@ -632,7 +632,7 @@ class ParticleBody:
             if self._pairs_once():
                 K.strain_rate_pairs(xa, va, ma, ra, ha, nl.offsets, nl.indices, n, d,
                                     self._kind, self._hrule, numba.get_num_threads(), self.L,
-                                    drho)
+                                    drho, self.D, self.W)
             else:
                 K.strain_rate(xa, va, ma, ra, ha, nl.offsets, nl.indices, n, d, self._kind,
                               self._hrule, self.corrected, self.C, self.L, drho)
@@ -654,9 +654,12 @@ class ParticleBody:
                                           f"{self.step}, t = {self.t:.6e} s")
             if self.variable_h:
                 self.h[:] = self.h0 * (self.rho0 / self.state.rho) ** (1.0 / d)
+        split_done = self.formulation == "updated" and self._pairs_once()
         if not self.active.all():
             self.L[~self.active] = 0.0
-        K.split_velocity_gradient(self.L, n, self.D, self.W)
+            split_done = False
+        if not split_done:
+            K.split_velocity_gradient(self.L, n, self.D, self.W)
         self.c[:] = self.material.update(self.state, self.D, self.W, dt)
         self._check_state_finite(self.state.stress.sum(axis=1), "stress")
         # the neighbour search inside this call is counted apart
