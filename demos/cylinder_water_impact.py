@@ -134,7 +134,8 @@ if comm.rank == 0:
           f"{cylinder.n_owned} cylinder points, V0 = {V0} m/s, to {t_end * 1e3:.0f} ms")
 # -
 
-# Run, recording the cylinder's acceleration, velocity and penetration every step.
+# Run, recording the cylinder's acceleration, velocity and penetration every step, and
+# writing the particles and the cylinder's points to XDMF every millisecond.
 
 # +
 hist = {"t": [], "a": [], "v": [], "y": [], "pairs": []}
@@ -149,9 +150,16 @@ def record(s):
 
 
 sim.add_hook(record)
+if comm.rank == 0:
+    out.mkdir(parents=True, exist_ok=True)
+comm.barrier()
+# water particles and cylinder points every millisecond: open cylinder.xdmf in ParaView
+sim.output(fs.io.XDMF(out / "cylinder", every=1e-3,
+                      fields=("velocity", "pressure", "density")))
 wall = time.perf_counter()
 sim.run(t_end, progress=30.0)
 wall = time.perf_counter() - wall
+sim.close()
 e = sim.energies()
 t = np.array(hist["t"])
 a = np.array(hist["a"])
@@ -222,6 +230,7 @@ if comm.rank == 0:
     np.savetxt(out / "acceleration.csv", np.stack([t_f - t0, a_f / g], 1), delimiter=",",
                header="t after contact [s], a/g CFC1000")
     print(f"plots, acceleration.csv and results.json in {out}")
+    print(f"particles (XDMF, every ms): {out / 'cylinder.xdmf'}")
 # -
 
 # Checks: the cylinder is decelerated by the water (a positive peak, the velocity down

@@ -88,7 +88,7 @@ def test_cylinder_water_impact_quick(tmp_path):
     assert 0.0 < -r["velocity_end_m_s"] < r["speed_m_s"]
     assert r["pulse_length_10pct_s"] > 0.0
     assert r["contact_dissipated_J"] >= 0.0
-    assert (tmp_path / "acceleration.png").exists()
+    assert (tmp_path / "acceleration.png").exists() and (tmp_path / "cylinder.xdmf").exists()
 
 
 # -- unit tests of what the demos rely on ---------------------------------------------

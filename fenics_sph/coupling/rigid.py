@@ -20,10 +20,16 @@ __all__ = ["RigidBody"]
 
 
 class _State:
-    """The two arrays of a material state the contact reads (``rho``)."""
+    """The arrays of a material state the contact (``rho``) and the particle output
+    (zero stress, pressure, plastic strain and energy) read."""
 
     def __init__(self, rho):
+        n = rho.shape[0]
         self.rho = rho
+        self.pressure = np.zeros(n)
+        self.stress = np.zeros((n, 6))
+        self.eps_p = np.zeros(n)
+        self.e = np.zeros(n)
 
 
 class RigidBody:
@@ -143,6 +149,19 @@ class RigidBody:
 
             raise SimulationError(f"body {self.name!r}: non-finite contact force at step "
                                   f"{step}, t = {t:.6e} s")
+
+    # -- what the particle output (fenics_sph.io.XDMF) reads -------------------------------
+    @property
+    def positions(self) -> np.ndarray:
+        return self.x
+
+    @property
+    def velocities(self) -> np.ndarray:
+        return self.v
+
+    @property
+    def a(self) -> np.ndarray:
+        return np.tile(self.acceleration + self.gravity, (self.n_owned, 1))
 
     def momentum(self) -> np.ndarray:
         return self.total_mass * self.velocity
