@@ -158,12 +158,12 @@ if comm.rank == 0:
 # a range of K), each about a second.
 
 # +
-variants = [dict(form="thesis"), dict(alpha=1.0, beta=2.0), dict(alpha=1.0, beta=2.0,
-                                                                   form="thesis")]
+variants = [{"form": "thesis"}, {"alpha": 1.0, "beta": 2.0}, {"alpha": 1.0, "beta": 2.0,
+                                                                   "form": "thesis"}]
 if args.scan:
-    variants += [dict(K_frac=k) for k in (0.01, 0.02, 0.1, 0.2, 0.5)]
-    variants += [dict(K_frac=0.1, form="thesis"), dict(K_frac=0.01, form="thesis",
-                                                       alpha=1.0, beta=2.0)]
+    variants += [{"K_frac": k} for k in (0.01, 0.02, 0.1, 0.2, 0.5)]
+    variants += [{"K_frac": 0.1, "form": "thesis"}, {"K_frac": 0.01, "form": "thesis",
+                                                       "alpha": 1.0, "beta": 2.0}]
 table = []
 for kw in variants:
     r, _, _ = run(**kw)

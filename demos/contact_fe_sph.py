@@ -158,7 +158,7 @@ for kinds in (("fe", "fe"), ("sph", "sph"), ("fe", "sph"), ("sph", "fe")):
     sim.run(t_wave)
     xr, vr = profile(right, x_r)
     xl, vl = profile(left, -L)
-    wave["-".join(kinds).upper()] = dict(x=xr, v=vr, xl=xl, vl=vl, steps=sim.step_count)
+    wave["-".join(kinds).upper()] = {"x": xr, "v": vr, "xl": xl, "vl": vl, "steps": sim.step_count}
 # the expected pulse in the right bar, as distance from its face: c(t-T) - L .. c t - L
 lo, hi = c * (t_wave - T) - L, c * t_wave - L
 wave_res = {}

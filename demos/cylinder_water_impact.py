@@ -109,11 +109,11 @@ for point, normal in (([0, 0, 0], [1, 0, 0]), ([0, 0, 0], [0, 0, 1]),
 
 # +
 r_p = R - 0.5 * dp
-n_phi = max(int(round(0.5 * np.pi * r_p / dp)), 1)
+n_phi = max(round(0.5 * np.pi * r_p / dp), 1)
 dphi = 0.5 * np.pi / n_phi
 n_band = int(np.ceil(2.0 * h / dp))
 phis = (np.arange(-n_band, n_phi) + 0.5) * dphi
-zs = (np.arange(-n_band, int(round(L_half / dp))) + 0.5) * dp
+zs = (np.arange(-n_band, round(L_half / dp)) + 0.5) * dp
 y_top = float(water.x[:, 1].max())      # the top particles, dp/2 below the surface y = 0
 y_c = y_top + 0.5 * dp + R + 0.1 * dp     # cylinder axis height at t = 0
 P, Z = np.meshgrid(phis, zs, indexing="ij")

@@ -22,7 +22,8 @@ serial_only = pytest.mark.skipif(MPI.COMM_WORLD.size > 1, reason="launches its o
 def _run(name, out, launcher=(), args=("--quick",)):
     env = dict(os.environ, OMPI_ALLOW_RUN_AS_ROOT="1", OMPI_ALLOW_RUN_AS_ROOT_CONFIRM="1")
     cmd = [*launcher, sys.executable, str(DEMOS / name), *args, "--out", str(out)]
-    p = subprocess.run(cmd, env=env, timeout=900, capture_output=True, text=True)
+    p = subprocess.run(cmd, env=env, timeout=900, capture_output=True, text=True,
+                       check=False)
     assert p.returncode == 0, p.stdout[-3000:] + p.stderr[-3000:]
     return json.loads((out / "results.json").read_text())
 
@@ -35,7 +36,7 @@ def test_bar_impact_demo(tmp_path):
     assert r["interface_tension_in_contact_over_peak"] < 0.01
     assert abs(r["energy_change"]) < 0.02
     # the thesis's form (force jump at r = dp) chatters: energy not kept as well
-    thesis = [v for v in r["variants"] if v["form"] == "thesis" and v["alpha"] == 0.0][0]
+    thesis = next(v for v in r["variants"] if v["form"] == "thesis" and v["alpha"] == 0.0)
     assert abs(thesis["energy_change"]) > abs(r["energy_change"])
 
 

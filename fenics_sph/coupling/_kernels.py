@@ -78,8 +78,7 @@ def contact_forces(xa, va, Va, ma, dpa, ha, xb, vb, Vb, mb, dpb, hb, offsets, id
             if k > 0.0:
                 mu = ma[i] * mb[j] / (ma[i] + mb[j])
                 dt = np.sqrt(mu / k)  # half the limit 2 sqrt(mu / k) of a spring
-                if dt < dt_min:
-                    dt_min = dt
+                dt_min = min(dt_min, dt)
             if persistency and vr > 0.0:
                 continue
             s = -kvv * n * (w ** (n - 1.0) - shift) * dw / r
