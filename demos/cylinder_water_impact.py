@@ -235,7 +235,9 @@ if comm.rank == 0:
 
 # Checks: the cylinder is decelerated by the water (a positive peak, the velocity down
 # drops), the run stays finite. The comparison with the measured peaks is reported, not
-# asserted: see docs/validation.md for the numbers of each resolution.
+# asserted, because it does not hold yet: at 10.6 m/s the quick mode gives 1006 g and the
+# full resolution (15 ms) 412 g with a 6.9 ms pulse, against the measured 81.0-82.9 g and
+# 9.7 ms (docs/validation.md).
 
 assert peak > 0.0 and np.all(np.isfinite(a))
 assert abs(hist["v"][-1]) < V0
