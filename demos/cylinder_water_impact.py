@@ -66,6 +66,8 @@ parser.add_argument("--spacing", type=float, default=None, help="particle spacin
 parser.add_argument("--t-end", type=float, default=None, help="end time, s")
 parser.add_argument("--K", type=float, default=0.01, help="K / (rho0 C0^2)")
 parser.add_argument("--alpha", type=float, default=0.02, help="SPH artificial viscosity")
+parser.add_argument("--cylinder", choices=("points", "fe"), default="points",
+                    help="contact points on the surface, or a gmsh FE mesh made rigid")
 parser.add_argument("--out", default=None)
 args, _ = parser.parse_known_args()
 comm = MPI.COMM_WORLD
@@ -127,6 +129,40 @@ points = np.concatenate([curved, end])
 cylinder = fs.coupling.RigidBody(points, M, spacing=dp, velocity=[0.0, -V0, 0.0],
                                  gravity=[0.0, -g, 0.0], free=[False, True, False],
                                  name="cylinder")
+# -
+
+# Alternatively (`--cylinder fe`) the quarter of the half cylinder is meshed with gmsh
+# (tetrahedra of size dp) and made rigid: `RigidBody.from_fe` takes the FE body's boundary
+# vertices as contact points, with the volumes of their lumped masses and the lengths of
+# their edges, as the FE-SPH coupling does. The vertices lie on the surface (contact starts
+# about dp/2 early, as the thesis remarks for FE nodes); those on the symmetry planes stand
+# in for the band.
+
+# +
+if args.cylinder == "fe":
+    import gmsh
+    from dolfinx.io import gmshio
+
+    gmsh.initialize()
+    gmsh.option.setNumber("General.Terminal", 0)
+    if comm.rank == 0:
+        occ = gmsh.model.occ
+        cyl = occ.addCylinder(0, 0, 0, 0, 0, L_half, R)
+        box = occ.addBox(0, -R, 0, R, R, L_half)       # the quarter x >= 0 below the axis
+        vols, _ = occ.intersect([(3, cyl)], [(3, box)])
+        occ.synchronize()
+        gmsh.model.addPhysicalGroup(3, [v[1] for v in vols], 1)
+        gmsh.option.setNumber("Mesh.CharacteristicLengthMax", dp)
+        gmsh.model.mesh.generate(3)
+    mesh, _, _ = gmshio.model_to_mesh(gmsh.model, comm, 0, gdim=3)
+    gmsh.finalize()
+    vol_q = 0.25 * np.pi * R ** 2 * L_half
+    fe = fs.explicit.ExplicitBody(mesh, fs.materials.LinearElastic(0.6e9, 0.3, M / vol_q),
+                                  name="cylinder")
+    cylinder = fs.coupling.RigidBody.from_fe(fe, M, velocity=[0.0, -V0, 0.0],
+                                             gravity=[0.0, -g, 0.0],
+                                             free=[False, True, False])
+    cylinder.x += [0.0, y_top + R + 1.1 * dp, 0.0]
 contact = fs.coupling.ContactPotential(K=args.K * rho0 * C0 ** 2, n=4, persistency=True)
 sim = fs.Simulation([water, cylinder], contact=contact)
 if comm.rank == 0:
@@ -184,7 +220,7 @@ a_raw_peak = float(a.max())
 results = {
     "speed_m_s": V0, "spacing_m": dp, "h_m": h, "t_end_s": t_end, "quick": quick,
     "water_particles": water.n_owned, "cylinder_points": cylinder.n_owned,
-    "K_over_rho0_C0^2": args.K, "persistency": True, "alpha": args.alpha,
+    "cylinder": args.cylinder, "K_over_rho0_C0^2": args.K, "persistency": True, "alpha": args.alpha,
     "peak_g_cfc1000": peak / g, "peak_time_after_contact_s": float(t_f[ipk] - t0),
     "peak_g_unfiltered": a_raw_peak / g,
     "pulse_length_10pct_s": span(0.1), "pulse_width_half_peak_s": span(0.5),

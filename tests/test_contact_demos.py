@@ -142,6 +142,7 @@ def test_contact_form_bad_input():
         fs.coupling.ContactPotential(K=1.0, form="other")
 
 
+@pytest.mark.mpi
 def test_rigid_body_momentum_with_particles():
     """A rigid body hitting a particle bar: total momentum kept to round-off, the
     accelerometer reading is the contact force over the mass."""
@@ -171,3 +172,22 @@ def test_rigid_body_bad_input():
         fs.coupling.RigidBody(np.zeros((0, 2)), 1.0, spacing=1.0)
     with pytest.raises(ValueError, match="velocity"):
         fs.coupling.RigidBody([[0.0, 0.0]], 1.0, spacing=1.0, velocity=[1.0])
+
+
+@pytest.mark.mpi
+def test_rigid_body_from_fe_boundary_vertices():
+    """An FE block made rigid: its boundary vertices are the points, volumes from the
+    lumped masses (sum = the boundary vertices' share), mass as given."""
+    from fenics_sph import _compat
+
+    mesh = _compat.create_box(MPI.COMM_WORLD, [[0, 0, 0], [0.1, 0.05, 0.05]], [4, 2, 2],
+                              "hexahedron")
+    fe = fs.explicit.ExplicitBody(mesh, fs.materials.LinearElastic(E, 0.3, RHO), name="fe")
+    rb = fs.coupling.RigidBody.from_fe(fe, 3.0, velocity=[1.0, 0.0, 0.0])
+    assert rb.n_owned == 5 * 3 * 3 - 3 * 1 * 1          # all vertices but the interior ones
+    assert rb.total_mass == 3.0 and rb.name == "fe"
+    V = rb.m / rb.state.rho
+    # lumped mass of a Q1 hexahedron: 1/8 of each cell to each of its vertices
+    cell = 0.025 * 0.025 * 0.025
+    assert math.isclose(V.sum(), 0.1 * 0.05 * 0.05 - 3 * 8 * cell / 8, rel_tol=1e-10)
+    assert np.allclose(rb.spacing, 0.025)

@@ -109,6 +109,34 @@ class RigidBody:
         self.contact_work = 0.0
         self.t = 0.0
 
+    @classmethod
+    def from_fe(cls, body, mass: float | None = None, **kwargs) -> "RigidBody":
+        """A rigid body from an FE body (an :class:`~fenics_sph.explicit.ExplicitBody`):
+        its boundary vertices become the contact points, exactly as the FE body would take
+        part in the contact (thesis ch. 4.4: volume ``m_i/rho0`` from the lumped mass,
+        spacing the mean length of the vertex's edges, smoothing length = spacing); all of
+        them move as one rigid body. Collective: the points are gathered from the ranks
+        and replicated.
+
+        Args:
+            body: the FE body (not added to the simulation itself).
+            mass: the rigid body's mass, kg (default the FE body's total lumped mass).
+            **kwargs: ``velocity``, ``gravity``, ``free``, ``name``, ``comm`` as for
+                :class:`RigidBody`.
+        """
+        from fenics_sph.coupling.participants import FEVertexPoints
+
+        body.initialize(0.0)          # assembles the lumped mass
+        pts = FEVertexPoints(body)
+        x, _, V, _, sp, h = pts.arrays()
+        comm = body.comm
+        x, V, sp, h = (np.concatenate(comm.allgather(np.ascontiguousarray(a)))
+                       for a in (x, V, sp, h))
+        M = body.total_mass() if mass is None else float(mass)
+        kwargs.setdefault("name", body.name)
+        kwargs.setdefault("comm", comm)
+        return cls(x, M, spacing=sp, volumes=V, h=h, **kwargs)
+
     # -- the body protocol ------------------------------------------------------------
     def initialize(self, t: float) -> None:
         self.t = float(t)
