@@ -110,7 +110,7 @@ class RigidBody:
         self.t = 0.0
 
     @classmethod
-    def from_fe(cls, body, mass: float | None = None, **kwargs) -> "RigidBody":
+    def from_fe(cls, body, mass: float | None = None, **kwargs) -> RigidBody:
         """A rigid body from an FE body (an :class:`~fenics_sph.explicit.ExplicitBody`):
         its boundary vertices become the contact points, exactly as the FE body would take
         part in the contact (thesis ch. 4.4: volume ``m_i/rho0`` from the lumped mass,
