@@ -14,5 +14,6 @@ DEMOS = sorted((Path(__file__).parent.parent / "demos").glob("sph_*.py"))
 def test_sph_demo(demo):
     env = dict(os.environ, CI="1")
     res = subprocess.run([sys.executable, str(demo)], env=env, capture_output=True, text=True,
+                         check=False,
                          timeout=600)
     assert res.returncode == 0, res.stdout + res.stderr
