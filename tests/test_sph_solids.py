@@ -77,3 +77,24 @@ def test_total_lagrangian_bar_in_tension_does_not_clump():
     assert scatter_tl < 0.03, scatter_tl
     middle = np.abs(tl.X[:, 0] - 0.5) < 0.2
     assert np.allclose(tl.stress[middle, 0], E * 0.01, rtol=0.03)
+
+
+@pytest.mark.parametrize("formulation,corrected", [
+    ("updated", False), ("updated", True), ("total_lagrangian", True)])
+def test_elastic_block_2d_conserves_energy_and_momentum(formulation, corrected):
+    """A free 2D steel block (plane strain, nu = 0.3, full shear stress) set vibrating
+    without artificial viscosity: kinetic and strain energy exchange (> 10%) while their
+    sum stays within 1% and the linear momentum is exact."""
+    block = ParticleBody.box([0.0, 0.0], [0.1, 0.05], 0.0025,
+                             material=fm.LinearElastic(E=E, nu=0.3, rho=RHO),
+                             formulation=formulation, corrected=corrected, alpha=0.0, beta=0.0)
+    block.v[:, 1] = np.sin(np.pi * block.x[:, 0] / 0.1)
+    block.v[:, 0] = 0.3 * np.cos(np.pi * block.x[:, 1] / 0.05)
+    p0 = block.momentum()
+    sim = Simulation([block])
+    e0 = sim.energies()["kinetic"]
+    sim.run(40e-6)
+    en = sim.energies()
+    assert en["internal"] > 0.1 * e0
+    assert abs(en["total"] / e0 - 1.0) < 0.01
+    assert np.allclose(block.momentum(), p0, rtol=1e-12, atol=1e-12 * np.abs(p0).max())
