@@ -151,6 +151,9 @@ if comm.rank == 0:
 # while in contact, the contact-line particles reach a normal stress of +3.5% of the peak
 # compression (318 MPa, at a corner particle at 0.48 us) and +1.9% away from the corners
 # (measured with these settings; `--alpha`, `--beta`, `--K` change it little, see
-# docs/validation.md). It is reported in results.json, not asserted.
+# docs/validation.md). Up to 1.3 us, before the release waves return, the line is free of
+# tension away from the corners; one block against an ideal mirror wall (ghost particles)
+# shows 13% at the corner: the corner value is the SPH free corner, and the 1.9% arise
+# while the layers unload. It is reported in results.json, not asserted.
 
 assert results["separated"], results
