@@ -41,13 +41,11 @@ from typing import Callable, Iterable, Sequence
 
 from mpi4py import MPI
 
+from fenics_sph.errors import SimulationError
+
 __all__ = ["Simulation", "SimulationError"]
 
 log = logging.getLogger("fenics_sph")
-
-
-class SimulationError(RuntimeError):
-    """A run that went wrong: non-finite state, an inverted element, an escaping particle."""
 
 
 class Simulation:

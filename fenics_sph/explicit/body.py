@@ -21,7 +21,7 @@ import dolfinx.fem as fem
 from fenics_sph import _compat
 from fenics_sph.explicit import _kernels
 from fenics_sph.materials.base import Material
-from fenics_sph.simulation import SimulationError
+from fenics_sph.errors import SimulationError
 
 __all__ = ["ExplicitBody"]
 

@@ -27,6 +27,7 @@ import numba
 import numpy as np
 from mpi4py import MPI
 
+from fenics_sph.errors import SimulationError
 from fenics_sph.materials.base import Material
 from fenics_sph.particles import _kernels as K
 from fenics_sph.particles.kernels import NeighbourList, hrule_code, kernel_kind, neighbours
@@ -34,19 +35,6 @@ from fenics_sph.particles.kernels import NeighbourList, hrule_code, kernel_kind,
 __all__ = ["ParticleBody"]
 
 _TIMERS = ("neighbours", "density", "forces", "integration")
-
-
-class _SimulationError(RuntimeError):
-    pass
-
-
-def _simulation_error():
-    # imported lazily: particles must not import the Simulation module at import time
-    try:
-        from fenics_sph.simulation import SimulationError
-        return SimulationError
-    except ImportError:  # pragma: no cover
-        return _SimulationError
 
 
 def _voigt_to_tensor(s: np.ndarray) -> np.ndarray:
@@ -616,7 +604,7 @@ class ParticleBody:
             self._check_state_finite(J, "det F")
             if np.any(J <= 0.0):
                 i = int(np.flatnonzero(J <= 0.0)[0])
-                raise _simulation_error()(f"body {self.name!r}: particle {i} has det F = "
+                raise SimulationError(f"body {self.name!r}: particle {i} has det F = "
                                           f"{J[i]:.3e} <= 0 at step {self.step}, "
                                           f"t = {self.t:.6e} s")
             self.state.rho[:] = self.rho0 / J
@@ -649,7 +637,7 @@ class ParticleBody:
             self._check_state_finite(self.state.rho, "density")
             if np.any(self.state.rho <= 0.0):
                 i = int(np.flatnonzero(self.state.rho <= 0.0)[0])
-                raise _simulation_error()(f"body {self.name!r}: particle {i} has density "
+                raise SimulationError(f"body {self.name!r}: particle {i} has density "
                                           f"{self.state.rho[i]:.3e} <= 0 at step "
                                           f"{self.step}, t = {self.t:.6e} s")
             if self.variable_h:
@@ -764,7 +752,7 @@ class ParticleBody:
         ok = np.isfinite(self.force).all(axis=1)
         if not ok.all():
             i = int(np.flatnonzero(~ok)[0])
-            raise _simulation_error()(f"body {self.name!r}: particle {i} has a non-finite "
+            raise SimulationError(f"body {self.name!r}: particle {i} has a non-finite "
                                       f"force {self.force[i]} at step {step}, t = {t:.6e} s")
         if self.domain is not None:
             self._check_domain(step, t)
@@ -774,7 +762,7 @@ class ParticleBody:
         out = np.any((self.x < lo) | (self.x > hi), axis=1)
         if out.any():
             i = int(np.flatnonzero(out)[0])
-            err = error or _simulation_error()
+            err = error or SimulationError
             raise err(f"body {self.name!r}: particle {i} at {self.x[i]} left the domain "
                       f"[{lo}, {hi}] at step {step}, t = {t:.6e} s")
 
@@ -782,7 +770,7 @@ class ParticleBody:
         ok = np.isfinite(a)
         if not ok.all():
             i = int(np.flatnonzero(~ok)[0])
-            raise _simulation_error()(f"body {self.name!r}: particle {i} has a non-finite "
+            raise SimulationError(f"body {self.name!r}: particle {i} has a non-finite "
                                       f"{what} at step {self.step}, t = {self.t:.6e} s")
 
     def _apply_prescribed(self, t: float) -> None:
