@@ -35,3 +35,31 @@ def test_linear_elastic_update_matches_numpy():
     assert np.allclose(st.stress, expected, rtol=1e-13, atol=1e-13 * 1e8)
     de = 0.5 * dt * np.einsum("nab,nab->n", s_old + s_new, D) / st.rho
     assert np.allclose(st.e - e_old, de, rtol=1e-12, atol=0)
+
+
+def test_fluid_update_matches_numpy():
+    """Fluid: sigma = -p(rho, e_pred) I + 2 eta dev(D), energy by the mean stress power."""
+    rng = np.random.default_rng(4)
+    n = 100
+    eos = fs.materials.MieGruneisen.water()
+    mat = fs.materials.Fluid(1000.0, eos, viscosity=1e-3)
+    st = mat.create_state(n)
+    st.rho[:] = 1000.0 * (1 + 0.01 * rng.standard_normal(n))
+    st.e[:] = 100.0 * rng.random(n)
+    st.stress[:, :3] = -1e6 * rng.random((n, 1))
+    L = 1e2 * rng.standard_normal((n, 3, 3))
+    D = 0.5 * (L + L.transpose(0, 2, 1))
+    W = 0.5 * (L - L.transpose(0, 2, 1))
+    dt = 1e-6
+    s_old, e_old = _tensor(st.stress), st.e.copy()
+    c = mat.update(st, D, W, dt)
+    power_old = np.einsum("nab,nab->n", s_old, D)
+    p = eos.pressure(st.rho, e_old + dt * power_old / st.rho)
+    tr = np.trace(D, axis1=1, axis2=2)
+    dev = D - tr[:, None, None] / 3 * np.eye(3)
+    s_new = -p[:, None, None] * np.eye(3) + 2e-3 * dev
+    expected = np.stack([s_new[:, a, b] for a, b in V], axis=1)
+    assert np.allclose(st.stress, expected, rtol=1e-12, atol=1e-9)
+    de = 0.5 * dt * (power_old + np.einsum("nab,nab->n", s_new, D)) / st.rho
+    assert np.allclose(st.e - e_old, de, rtol=1e-10, atol=1e-14)
+    assert np.allclose(c, eos.sound_speed(st.rho, st.e), rtol=1e-12)

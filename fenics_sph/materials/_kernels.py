@@ -9,7 +9,7 @@ from __future__ import annotations
 import numpy as np
 from numba import njit, prange
 
-from fenics_sph.materials._eos import eos_pressure
+from fenics_sph.materials._eos import eos_pressure, eos_sound_speed
 
 # Voigt index of the tensor component (a, b)
 _VOIGT = np.array([[0, 3, 5], [3, 1, 4], [5, 4, 2]], dtype=np.int64)
@@ -117,29 +117,32 @@ def linear_elastic_update(stress, rho, e, D, W, dt, lam, mu):
 
 
 @njit(cache=True, parallel=True)
-def fluid_update(stress, rho, e, D, W, dt, kind, params, rho0, viscosity):
+def fluid_update(stress, rho, e, D, W, dt, kind, params, rho0, viscosity, c):
     """Stress of a fluid: EOS pressure plus an optional Newtonian viscous stress.
 
     .. math:: \\sigma = -p(\\rho, e) I + 2\\eta\\,\\mathrm{dev}(D)
 
     The energy equation uses the mean of old and new stress; ``p`` is evaluated with the
-    energy predicted from the old stress (one explicit predictor, as in DYNA3D).
-    Returns nothing; sound speeds come from :func:`fluid_sound_speed`.
+    energy predicted from the old stress (one explicit predictor, as in DYNA3D). The sound
+    speed of the new state goes into ``c`` (n,), m/s.
     """
     n = stress.shape[0]
     for i in prange(n):
-        d = D[i]
-        old = stress[i].copy()
-        e_pred = e[i] + dt * stress_power(old, d) / rho[i]
+        d00, d11, d22 = D[i, 0, 0], D[i, 1, 1], D[i, 2, 2]
+        d01, d12, d02 = D[i, 0, 1], D[i, 1, 2], D[i, 0, 2]
+        p_old = (stress[i, 0] * d00 + stress[i, 1] * d11 + stress[i, 2] * d22
+                 + 2.0 * (stress[i, 3] * d01 + stress[i, 4] * d12 + stress[i, 5] * d02))
+        e_pred = e[i] + dt * p_old / rho[i]
         p = eos_pressure(kind, params, rho0, rho[i], e_pred)
-        tr3 = (d[0, 0] + d[1, 1] + d[2, 2]) / 3.0
-        new = np.empty(6)
-        new[0] = -p + 2.0 * viscosity * (d[0, 0] - tr3)
-        new[1] = -p + 2.0 * viscosity * (d[1, 1] - tr3)
-        new[2] = -p + 2.0 * viscosity * (d[2, 2] - tr3)
-        new[3] = 2.0 * viscosity * d[0, 1]
-        new[4] = 2.0 * viscosity * d[1, 2]
-        new[5] = 2.0 * viscosity * d[0, 2]
-        e[i] += 0.5 * dt * (stress_power(old, d) + stress_power(new, d)) / rho[i]
-        for k in range(6):
-            stress[i, k] = new[k]
+        tr3 = (d00 + d11 + d22) / 3.0
+        n0 = -p + 2.0 * viscosity * (d00 - tr3)
+        n1 = -p + 2.0 * viscosity * (d11 - tr3)
+        n2 = -p + 2.0 * viscosity * (d22 - tr3)
+        n3 = 2.0 * viscosity * d01
+        n4 = 2.0 * viscosity * d12
+        n5 = 2.0 * viscosity * d02
+        p_new = n0 * d00 + n1 * d11 + n2 * d22 + 2.0 * (n3 * d01 + n4 * d12 + n5 * d02)
+        e[i] += 0.5 * dt * (p_old + p_new) / rho[i]
+        stress[i, 0], stress[i, 1], stress[i, 2] = n0, n1, n2
+        stress[i, 3], stress[i, 4], stress[i, 5] = n3, n4, n5
+        c[i] = eos_sound_speed(kind, params, rho0, rho[i], e[i])

@@ -32,9 +32,10 @@ class Fluid(Material):
         self.viscosity = float(viscosity)
 
     def update(self, state: MaterialState, D, W, dt):
+        c = np.empty_like(state.rho)
         _kernels.fluid_update(state.stress, state.rho, state.e, D, W, float(dt),
-                              self.eos.kind, self.eos.params, self.rho0, self.viscosity)
-        return self.wave_speed(state)
+                              self.eos.kind, self.eos.params, self.rho0, self.viscosity, c)
+        return c
 
     def wave_speed(self, state: MaterialState):
         out = np.empty_like(state.rho)
