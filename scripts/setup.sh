@@ -15,19 +15,29 @@ python3-matplotlib python3-venv python3-dev openmpi-bin g++ libglu1-mesa libxcur
 libxinerama1 libxft2 libxrender1"
 PIP_PKGS="numba>=0.59 gmsh>=4.11 meshio>=5.3 pytest>=7 pytest-timeout>=2 hypothesis>=6"
 
-missing=""
-for p in $APT_PKGS; do
-  dpkg-query -W -f='${Status}' "$p" 2>/dev/null | grep -q "install ok installed" || missing="$missing $p"
-done
-if [ -n "$missing" ]; then
-  echo "setup: installing Debian packages:$missing"
+# ParaView's Python (pvpython) for the test that opens our output with ParaView's reader;
+# installed without its recommends (it is large enough as it is)
+APT_NORECOMMENDS="python3-paraview"
+
+missing_of() {
+  local out="" p
+  for p in "$@"; do
+    dpkg-query -W -f='${Status}' "$p" 2>/dev/null | grep -q "install ok installed" || out="$out $p"
+  done
+  echo "$out"
+}
+missing="$(missing_of $APT_PKGS)"
+missing_nr="$(missing_of $APT_NORECOMMENDS)"
+if [ -n "$missing$missing_nr" ]; then
+  echo "setup: installing Debian packages:$missing$missing_nr"
   if [ "$(id -u)" != 0 ]; then
-    echo "setup: run as root (or install these packages first):$missing" >&2
+    echo "setup: run as root (or install these packages first):$missing$missing_nr" >&2
     exit 1
   fi
   export DEBIAN_FRONTEND=noninteractive
   apt-get update -qq
-  apt-get install -y -qq $missing >/dev/null
+  [ -z "$missing" ] || apt-get install -y -qq $missing >/dev/null
+  [ -z "$missing_nr" ] || apt-get install -y -qq --no-install-recommends $missing_nr >/dev/null
 fi
 
 if [ ! -x .venv/bin/python ]; then
