@@ -40,6 +40,7 @@ __all__ = [
     "xdmf_comm",
     "mesh_comm",
     "petsc_vec",
+    "dof_coordinates",
 ]
 
 DOLFINX_VERSION = tuple(int(p) for p in dolfinx.__version__.split(".")[:2])
@@ -179,6 +180,18 @@ def petsc_vec(u):
     if hasattr(u, "vector") and DOLFINX_VERSION < (0, 8):
         return u.vector
     return u.x.petsc_vec
+
+
+def dof_coordinates(V) -> np.ndarray:
+    """Coordinates (n, 3) of the (block) dofs of a P1 vector space, owned then ghost.
+
+    dolfinx 0.5 refuses ``tabulate_dof_coordinates`` on a one-component vector space
+    ("mixed FunctionSpace"): the scalar P1 space on the same mesh has the same layout.
+    """
+    try:
+        return V.tabulate_dof_coordinates()
+    except RuntimeError:
+        return scalar_space(V.mesh, "Lagrange", 1).tabulate_dof_coordinates()
 
 
 def _cell_type(cell_type):

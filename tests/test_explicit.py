@@ -250,3 +250,21 @@ def test_non_reflecting_end_absorbs_the_wave(comm):
         work = e["external_work"]
     assert reflected[False] > 0.8 * work
     assert reflected[True] < 0.05 * reflected[False], reflected
+
+
+@pytest.mark.mpi
+def test_interval_bar(comm):
+    """1D meshes: mass rho L and the uniaxial-stress wave, sigma = -rho c v with
+    c = sqrt(E / rho) (nu = 0)."""
+    E, rho, v0 = 210e9, 7830.0, 10.0
+    mesh = _compat.create_interval(comm, 200, [0.0, 1.0])
+    bar = fs.explicit.ExplicitBody(mesh, fs.materials.LinearElastic(E, 0.0, rho))
+    bar.prescribe_velocity(lambda x: np.isclose(x[0], 0.0), (v0,))
+    sim = fs.Simulation([bar])
+    sim.run(100e-6)
+    assert abs(bar.total_mass() - rho) < 1e-12 * rho
+    c = np.sqrt(E / rho)
+    xc = bar._X0[bar._gdofs[: bar.num_cells]].mean(axis=1)[:, 0]
+    s = bar.stress_cells()[(xc > 0.05) & (xc < c * sim.t - 0.1), 0]
+    s = np.concatenate(comm.allgather(s))
+    assert s.size and np.all(np.abs(s / (-rho * c * v0) - 1.0) < 0.03)

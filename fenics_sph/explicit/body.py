@@ -161,7 +161,7 @@ class ExplicitBody:
         node_of_geom[gd.ravel()] = vd.ravel()
         self._node_of_geom = node_of_geom
         self._X0 = mesh.geometry.x.copy()
-        self._X0_nodes = V.tabulate_dof_coordinates().copy()  # reference node coordinates
+        self._X0_nodes = _compat.dof_coordinates(V).copy()  # reference node coordinates
         if not np.allclose(self._X0_nodes[node_of_geom], self._X0):
             raise ValueError("mesh: only affine (P1/Q1) geometry is supported")
 
