@@ -22,7 +22,9 @@
 #   $0 < x < 25$ cm, $-30 < y < 0$ cm, $0 < z < 60$ cm (the thesis's 60 x 25 x 30 cm block;
 #   12 000 particles), a `Fluid` with the Mie-Gruneisen EOS of thesis Table 6.2
 #   ($\rho_0 = 1000$ kg/m$^3$, $C_0 = 1482.9$ m/s, $S_1 = 2.0367$, $\Gamma_0 = 1$,
-#   $a = 0.5$), Monaghan's viscosity $\alpha = 1$, $\beta = 2$. The symmetry planes and
+#   $a = 0.5$), Monaghan's viscosity $\alpha = 0.02$, $\beta = 0$ (with $\alpha = 1$ and
+#   the physical sound speed the water acted like syrup and stopped the cylinder within
+#   3 ms). The symmetry planes and
 #   free-slip walls at the bottom and the two outer sides are ghost-particle planes. No
 #   gravity in the water: over 40 ms hydrostatics does not matter next to the impact
 #   pressures, and the block then starts in equilibrium.
