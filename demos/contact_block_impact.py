@@ -130,7 +130,8 @@ if comm.rank == 0:
     out.mkdir(parents=True, exist_ok=True)
     fig, ax = plt.subplots(1, 2, figsize=(12, 4))
     t_us = np.array(hist["t"]) * 1e6
-    ax[0].plot(t_us, np.array(hist["sigma_contact_max"]) / 1e9, label="max sigma_xx, contact layers")
+    ax[0].plot(t_us, np.array(hist["sigma_contact_max"]) / 1e9,
+               label="max sigma_xx, contact layers")
     ax[0].plot(t_us, np.array(hist["sigma_min"]) / 1e9, label="min sigma_xx")
     ax[0].set(xlabel="t [us]", ylabel="stress [GPa]")
     ax[0].legend()

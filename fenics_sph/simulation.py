@@ -88,7 +88,6 @@ class Simulation:
         self.dt_history: list[float] = []
         self._initialized = False
         self._outputs: list = []
-        self._histories: list = []
         self._hooks: list[tuple[Callable, int]] = []
         self._t_stop: float | None = None
         self.restarted_from: str | None = None   # the checkpoint a restart read
@@ -104,7 +103,6 @@ class Simulation:
     def history(self, probe) -> None:
         """Attach a time-history probe (same protocol as an output writer)."""
         self.output(probe)
-        self._histories.append(probe)
 
     def add_hook(self, fn: Callable[["Simulation"], None], every: int = 1) -> None:
         """Call ``fn(sim)`` after every ``every``-th step (``every >= 1``)."""
@@ -191,8 +189,8 @@ class Simulation:
         """Step until ``t_end`` (s, > current time) or ``max_steps`` steps.
 
         The run lands on ``t_end`` exactly: the last one or two steps share the remaining
-        time equally (never a lone sliver of a step, which destabilises the scheme). ``progress``: log a line every that many seconds of wall
-        time (rank 0).
+        time equally (never a lone sliver of a step, which destabilises the scheme).
+        ``progress``: log a line every that many seconds of wall time (rank 0).
         """
         try:
             t_end = float(t_end)

@@ -199,8 +199,8 @@ def test_time_step_is_stable_and_energy_conserving():
         x[:, : mesh.geometry.dim] += 0.02 * rng.standard_normal((x.shape[0],
                                                                  mesh.geometry.dim))
         body = fs.explicit.ExplicitBody(mesh, steel(), bulk_viscosity=(0.0, 0.0))
-        body.initial_velocity(lambda x: 1e-3 * rng.standard_normal((mesh.geometry.dim,
-                                                                  x.shape[1])))
+        gd = mesh.geometry.dim
+        body.initial_velocity(lambda x, gd=gd: 1e-3 * rng.standard_normal((gd, x.shape[1])))
         sim = fs.Simulation([body])
         sim.step()
         e0 = sim.energies()["total"]

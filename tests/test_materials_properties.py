@@ -6,8 +6,8 @@ import pytest
 import fenics_sph.materials as fm
 
 hypothesis = pytest.importorskip("hypothesis")
-from hypothesis import given, settings
-from hypothesis import strategies as st
+from hypothesis import given, settings  # noqa: E402
+from hypothesis import strategies as st  # noqa: E402
 
 E, NU, RHO, SY, EP = 210e9, 0.3, 7850.0, 600e6, 1e9
 

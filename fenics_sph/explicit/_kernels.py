@@ -68,8 +68,8 @@ def bulk_viscosity(D, rho, c, length, nqp, q1, q2, q):
     for i in prange(D.shape[0]):
         tr = D[i, 0, 0] + D[i, 1, 1] + D[i, 2, 2]
         if tr < 0.0:
-            l = length[i // nqp]
-            q[i] = rho[i] * l * (q1 * l * tr * tr - q2 * c[i] * tr)
+            le = length[i // nqp]
+            q[i] = rho[i] * le * (q1 * le * tr * tr - q2 * c[i] * tr)
         else:
             q[i] = 0.0
 
@@ -193,12 +193,12 @@ def critical_dt(length, c, D, nqp, q1, q2):
     where = -1
     for i in range(c.shape[0]):
         cell = i // nqp
-        l = length[cell]
+        le = length[cell]
         tr = D[i, 0, 0] + D[i, 1, 1] + D[i, 2, 2]
         qv = 0.0
         if tr < 0.0:
-            qv = q2 * c[i] + q1 * l * abs(tr)
-        dt = l / (qv + np.sqrt(qv * qv + c[i] * c[i]))
+            qv = q2 * c[i] + q1 * le * abs(tr)
+        dt = le / (qv + np.sqrt(qv * qv + c[i] * c[i]))
         if dt < best:
             best = dt
             where = cell

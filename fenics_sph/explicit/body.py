@@ -15,7 +15,6 @@ import numpy as np
 import ufl
 from mpi4py import MPI
 
-import dolfinx
 import dolfinx.fem as fem
 
 from fenics_sph import _compat
@@ -395,7 +394,7 @@ class ExplicitBody:
         fdim = self.mesh.topology.dim - 1
         forms = []
         facets_all, values_all = [], []
-        for k, (where, value) in enumerate(self._tractions):
+        for k, (where, _value) in enumerate(self._tractions):
             facets = _compat.locate_boundary_facets(self.mesh, where)
             if self.comm.allreduce(len(facets), op=MPI.SUM) == 0:
                 raise ValueError("traction 'where': the marker selects no boundary facet of "
@@ -417,7 +416,7 @@ class ExplicitBody:
             ent, first = np.unique(ent, return_index=True)
             self._facet_tags = _compat.meshtags(self.mesh, fdim, ent, val[first])
             ds = ufl.Measure("ds", domain=self.mesh, subdomain_data=self._facet_tags)
-            for k, (where, value) in enumerate(self._tractions):
+            for k, (_where, value) in enumerate(self._tractions):
                 const = fem.Constant(self.mesh, np.zeros(g))
                 self._traction_consts.append((const, value))
                 forms.append(ufl.inner(const, self._w) * ds(k + 1))

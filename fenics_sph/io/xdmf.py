@@ -202,7 +202,7 @@ class XDMF:
     def _collection_xml(self) -> None:
         fe = {name: self._fe_grids(name) for name in self._files}
         steps = []
-        for name, (topo, geom, by_time) in fe.items():
+        for _, _, by_time in fe.values():
             steps.append(sorted(by_time, key=float))
         xd = ET.Element("Xdmf", {"Version": "3.0"})
         dom = ET.SubElement(xd, "Domain")

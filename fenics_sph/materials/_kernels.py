@@ -6,58 +6,9 @@ are ``(n, 3, 3)``.
 
 from __future__ import annotations
 
-import numpy as np
 from numba import njit, prange
 
 from fenics_sph.materials._eos import eos_pressure, eos_sound_speed
-
-# Voigt index of the tensor component (a, b)
-_VOIGT = np.array([[0, 3, 5], [3, 1, 4], [5, 4, 2]], dtype=np.int64)
-
-
-@njit(cache=True, inline="always")
-def voigt_to_tensor(s, out):
-    """Fill the 3x3 ``out`` from the Voigt 6-vector ``s``."""
-    out[0, 0] = s[0]
-    out[1, 1] = s[1]
-    out[2, 2] = s[2]
-    out[0, 1] = s[3]
-    out[1, 0] = s[3]
-    out[1, 2] = s[4]
-    out[2, 1] = s[4]
-    out[0, 2] = s[5]
-    out[2, 0] = s[5]
-
-
-@njit(cache=True, inline="always")
-def jaumann_rotation(s, w, dt, out):
-    """Objective rotation of the Voigt stress ``s`` over ``dt``: ``out = s + (W s - s W) dt``.
-
-    Only the rotation term of the Jaumann rate; the constitutive increment is added by the
-    caller. ``w`` is the 3x3 spin.
-    """
-    t = np.empty((3, 3))
-    voigt_to_tensor(s, t)
-    r = np.empty((3, 3))
-    for a in range(3):
-        for b in range(3):
-            acc = 0.0
-            for k in range(3):
-                acc += w[a, k] * t[k, b] - t[a, k] * w[k, b]
-            r[a, b] = acc
-    out[0] = s[0] + dt * r[0, 0]
-    out[1] = s[1] + dt * r[1, 1]
-    out[2] = s[2] + dt * r[2, 2]
-    out[3] = s[3] + dt * r[0, 1]
-    out[4] = s[4] + dt * r[1, 2]
-    out[5] = s[5] + dt * r[0, 2]
-
-
-@njit(cache=True, inline="always")
-def stress_power(s, d):
-    """``s : D`` for a Voigt stress and a 3x3 rate of deformation (W/m^3)."""
-    return (s[0] * d[0, 0] + s[1] * d[1, 1] + s[2] * d[2, 2]
-            + 2.0 * (s[3] * d[0, 1] + s[4] * d[1, 2] + s[5] * d[0, 2]))
 
 
 @njit(cache=True, inline="always")

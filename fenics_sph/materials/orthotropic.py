@@ -93,8 +93,8 @@ def check_axes(Q, name="axes"):
     Q = np.asarray(Q, dtype=float)
     if Q.shape[-2:] != (3, 3):
         raise ValueError(f"{name}: needs shape (3, 3) or (n, 3, 3), got {Q.shape}")
-    I = np.einsum("...ka,...kb->...ab", Q, Q)
-    if not np.allclose(I, np.eye(3), atol=1e-10) or np.any(np.linalg.det(Q) <= 0):
+    QtQ = np.einsum("...ka,...kb->...ab", Q, Q)
+    if not np.allclose(QtQ, np.eye(3), atol=1e-10) or np.any(np.linalg.det(Q) <= 0):
         raise ValueError(f"{name}: must be proper rotations (orthonormal columns, det +1)")
     return Q
 

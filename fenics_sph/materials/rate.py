@@ -63,7 +63,8 @@ class CowperSymonds(RateLaw):
 
 
 class JohnsonCook(RateLaw):
-    r"""Johnson-Cook (isothermal): :math:`\sigma = (\sigma_y + B\varepsilon_p^n)(1 + C\ln\dot\varepsilon^*)`.
+    r"""Johnson-Cook (isothermal):
+    :math:`\sigma = (\sigma_y + B\varepsilon_p^n)(1 + C\ln\dot\varepsilon^*)`.
 
     ``A`` of the Johnson-Cook law is the material's ``sigma_y``;
     :math:`\dot\varepsilon^* = \max(\dot\varepsilon/\dot\varepsilon_0, 1)`. The thermal
