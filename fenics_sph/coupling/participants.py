@@ -66,8 +66,10 @@ class FEVertexPoints:
             mesh, tdim - 1, lambda x: np.full(x.shape[1], True))
         mesh.topology.create_connectivity(tdim - 1, 0)
         f2v = mesh.topology.connectivity(tdim - 1, 0)
-        verts = np.unique(np.concatenate([f2v.links(f) for f in facets])) if len(facets) \
-            else np.zeros(0, dtype=np.int32)
+        # every facet of a mesh has the same number of vertices: a 2D view of the links
+        nf = mesh.topology.index_map(tdim - 1)
+        f2v_arr = np.asarray(f2v.array).reshape(nf.size_local + nf.num_ghosts, -1)
+        verts = np.unique(f2v_arr[facets])
         # vertex -> P1 node through the cells (P1 and vertex numbering differ in parallel)
         mesh.topology.create_connectivity(tdim, 0)
         c2v = mesh.topology.connectivity(tdim, 0)
