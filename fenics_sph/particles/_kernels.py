@@ -1244,3 +1244,37 @@ def momentum_pairs(x, v, m, rho, h, c, stress, offsets, idx, n_owned, dim, kind,
         if dim > 2:
             force[i, 2] = a2
         dedt[i] = a3
+
+
+@njit(cache=True, parallel=True)
+def ghost_stress(stress, src, A, dim, out):
+    """Voigt stress of mirror ghosts, ``A sigma_src A^T`` (A the dim x dim mirror map).
+
+    Args:
+        stress: (n, 6) Voigt stress of the owned particles, Pa.
+        src: (ng,) source particle of every ghost.
+        A: (ng, dim, dim) the reflection of every ghost.
+        dim: space dimension.
+        out: (ng, 6) output, Pa.
+    """
+    for g in prange(src.shape[0]):
+        s = stress[src[g]]
+        t = np.empty((3, 3))
+        t[0, 0], t[1, 1], t[2, 2] = s[0], s[1], s[2]
+        t[0, 1] = t[1, 0] = s[3]
+        t[1, 2] = t[2, 1] = s[4]
+        t[0, 2] = t[2, 0] = s[5]
+        B = np.eye(3)
+        for a in range(dim):
+            for b in range(dim):
+                B[a, b] = A[g, a, b]
+        r = np.zeros((3, 3))
+        for a in range(3):
+            for b in range(3):
+                acc = 0.0
+                for k in range(3):
+                    for m in range(3):
+                        acc += B[a, k] * t[k, m] * B[b, m]
+                r[a, b] = acc
+        out[g, 0], out[g, 1], out[g, 2] = r[0, 0], r[1, 1], r[2, 2]
+        out[g, 3], out[g, 4], out[g, 5] = r[0, 1], r[1, 2], r[0, 2]

@@ -37,21 +37,6 @@ __all__ = ["ParticleBody"]
 _TIMERS = ("neighbours", "density", "forces", "integration")
 
 
-def _voigt_to_tensor(s: np.ndarray) -> np.ndarray:
-    """(n, 6) Voigt -> (n, 3, 3)."""
-    t = np.empty((s.shape[0], 3, 3))
-    t[:, 0, 0], t[:, 1, 1], t[:, 2, 2] = s[:, 0], s[:, 1], s[:, 2]
-    t[:, 0, 1] = t[:, 1, 0] = s[:, 3]
-    t[:, 1, 2] = t[:, 2, 1] = s[:, 4]
-    t[:, 0, 2] = t[:, 2, 0] = s[:, 5]
-    return t
-
-
-def _tensor_to_voigt(t: np.ndarray) -> np.ndarray:
-    return np.stack([t[:, 0, 0], t[:, 1, 1], t[:, 2, 2], t[:, 0, 1], t[:, 1, 2], t[:, 0, 2]],
-                    axis=1)
-
-
 def _as_points(name: str, a, dim: int | None = None) -> np.ndarray:
     a = np.asarray(a, dtype=float)
     if a.ndim == 1:
@@ -508,7 +493,8 @@ class ParticleBody:
     def _all_stress(self) -> np.ndarray:
         if self._g_src.size == 0:
             return self.state.stress
-        g = _tensor_to_voigt(self._ghost_tensors(_voigt_to_tensor(self.state.stress)))
+        g = np.empty((self._g_src.size, 6))
+        K.ghost_stress(self.state.stress, self._g_src, self._g_A, self.dim, g)
         return np.concatenate([self.state.stress, g])
 
     def _all_C(self) -> np.ndarray:
