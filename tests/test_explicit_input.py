@@ -105,6 +105,8 @@ def test_inverting_element_stops_the_run_and_keeps_the_output(comm, tmp_path_fac
     with pytest.raises(fs.SimulationError, match=r"step \d+, t = .* s: .*cell \d+.*inverted"):
         sim.run(1.0)
     assert out.count >= 2
+    # the last good state (the step before the inversion) was written on the way out
+    assert out.times[-1] == sim.t
     comm.barrier()
     with h5py.File(path + "_fe.h5", "r") as f:
         steps = list(f["Function/velocity"].keys())

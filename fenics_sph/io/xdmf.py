@@ -24,6 +24,7 @@ from pathlib import Path
 
 import dolfinx.io
 import numpy as np
+from mpi4py import MPI
 from dolfinx import fem
 
 from fenics_sph import _compat
@@ -240,8 +241,24 @@ class XDMF:
         os.replace(tmp, out)
 
     def write_final(self, sim) -> None:
-        """On a failed run the outputs already written stay as they are (nothing is
-        written of a state that is no longer good)."""
+        """On a failed run: write the state of the last completed step if it is not
+        written yet and is still finite everywhere (an inverted element is found before
+        the stress update, so that state is good; a NaN state is not written). Outputs
+        already written stay as they are. Collective."""
+        if not self._files and not self._particles:
+            return
+        if self.times and self.times[-1] == float(sim.t):
+            return
+        ok = True
+        for body in sim.bodies:
+            arrays = [body.state.stress]
+            if hasattr(body, "u"):
+                arrays += [body.u.x.array, body.v.x.array]
+            else:
+                arrays += [np.asarray(body.x), np.asarray(body.v)]
+            ok = ok and all(bool(np.all(np.isfinite(a))) for a in arrays)
+        if sim.comm.allreduce(ok, op=MPI.LAND):
+            self.write(sim)
 
     def close(self) -> None:
         self._files.clear()
