@@ -118,11 +118,15 @@ def main():
     p = argparse.ArgumentParser()
     p.add_argument("--n", type=int, nargs=3, default=[40, 40, 32])
     p.add_argument("--steps", type=int, default=40)
+    p.add_argument("--quadrature-degree", type=int, default=2,
+                   help="2: 2x2x2 Gauss points; 1: one point with hourglass control "
+                        "(the reference loop stays 8-point)")
     args = p.parse_args()
     comm = MPI.COMM_WORLD
     mesh = _compat.create_box(comm, [[0, 0, 0], [1.0, 1.0, 0.8]], args.n, "hexahedron")
     steel = fs.materials.LinearElastic(E=210e9, nu=0.28, rho=7830.0)
-    body = fs.explicit.ExplicitBody(mesh, steel, bulk_viscosity=(0.0, 0.0))
+    body = fs.explicit.ExplicitBody(mesh, steel, bulk_viscosity=(0.0, 0.0),
+                                    quadrature_degree=args.quadrature_degree)
     rng = np.random.default_rng(0)
     body.initial_velocity(lambda x: 1e-2 * rng.standard_normal((3, x.shape[1])))
     sim = fs.Simulation([body])
@@ -160,7 +164,7 @@ def main():
               for k, t in body.timings.items()}
     if comm.rank == 0:
         print(f"dolfinx {_compat.DOLFINX_VERSION}, {comm.size} rank(s), {ncells} hexahedra, "
-              f"8 quadrature points, {args.steps} steps")
+              f"{body.nqp} quadrature point(s) (reference: 8), {args.steps} steps")
         print(f"UFL-assembled step : {t_ufl * 1e3:8.2f} ms/step, "
               f"{ncells / t_ufl / 1e6:6.3f} M element-updates/s "
               f"({ncells / t_ufl / comm.size / 1e6:.3f} M per rank)")

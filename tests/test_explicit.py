@@ -268,3 +268,62 @@ def test_interval_bar(comm):
     s = bar.stress_cells()[(xc > 0.05) & (xc < c * sim.t - 0.1), 0]
     s = np.concatenate(comm.allgather(s))
     assert s.size and np.all(np.abs(s / (-rho * c * v0) - 1.0) < 0.03)
+
+
+@pytest.mark.mpi
+@pytest.mark.parametrize("cell", ["quadrilateral", "hexahedron"])
+def test_one_point_cells_and_hourglass_control(comm, cell):
+    """One-point quadrilaterals/hexahedra: an hourglass velocity field costs no strain
+    energy without control (its kinetic energy stays), the viscous control damps it, and
+    the energy it takes is booked (total conserved)."""
+    def run(hourglass):
+        mesh = _mesh(comm, cell)
+        body = fs.explicit.ExplicitBody(mesh, steel(), quadrature_degree=1,
+                                        hourglass=hourglass, bulk_viscosity=(0.0, 0.0))
+        n = 6 if cell == "quadrilateral" else 4
+        h = 2.0 / n
+
+        def mode(x):  # +-1 checkerboard in x and y: the xi-eta hourglass mode of every cell
+            sgn = (-1.0) ** (np.rint(x[0] / h) + np.rint(x[1] / (0.5 / 3)))
+            v = np.zeros((body.gdim, x.shape[1]))
+            v[2 if body.gdim == 3 else 1] = 0.01 * sgn
+            return v
+
+        body.initial_velocity(mode)
+        sim = fs.Simulation([body])
+        sim.step()
+        e0 = sim.energies()
+        for _ in range(300):
+            sim.step()
+        return e0, sim.energies()
+
+    e0, e1 = run(0.0)
+    assert abs(e1["kinetic"] - e0["kinetic"]) < 1e-6 * e0["kinetic"]
+    assert e1["internal"] < 1e-6 * e0["kinetic"]
+    e0, e1 = run(0.1)
+    assert e1["kinetic"] < 0.5 * e0["kinetic"]
+    assert e1["hourglass_work"] > 0.4 * e0["kinetic"]
+    assert abs(e1["total"] - e0["total"]) < 0.02 * e0["kinetic"]
+
+
+@pytest.mark.mpi
+def test_one_point_hexahedra_wave_speed(comm):
+    body = fs.explicit.ExplicitBody(
+        _compat.create_box(comm, [[0, 0, 0], [1.0, 0.02, 0.02]], [200, 1, 1], "hexahedron"),
+        steel(), name="bar", quadrature_degree=1)
+    for c in (1, 2):
+        normal = np.zeros(3)
+        normal[c] = 1.0
+        body.symmetry_plane(lambda x, c=c: np.isclose(x[c], 0.0) | np.isclose(x[c], 0.02),
+                            normal)
+    v0 = 10.0
+    body.prescribe_velocity(lambda x: np.isclose(x[0], 0.0), (v0, 0, 0), components=[0])
+    sim = fs.Simulation([body])
+    fronts = []
+    for t in (40e-6, 120e-6):
+        sim.run(t)
+        x, v = gather_nodal(body, body.v.x.array)
+        line = np.isclose(x[:, 1], 0) & np.isclose(x[:, 2], 0)
+        fronts.append(_front_position(x[line, 0], v[line, 0], v0))
+    speed = (fronts[1] - fronts[0]) / 80e-6
+    assert abs(speed - steel().c0) < 0.02 * steel().c0

@@ -217,3 +217,34 @@ def sum_power(stress, q, D, w):
                      + 2.0 * (s[3] * d[0, 1] + s[4] * d[1, 2] + s[5] * d[0, 2]))
         pq += w[i] * q[i] * (d[0, 0] + d[1, 1] + d[2, 2])
     return p, pq
+
+
+@njit(cache=True)
+def hourglass_forces(v, dofs, gamma, coef, g, out):
+    r"""Viscous hourglass forces of one-point quadrilaterals/hexahedra (DYNA3D type 1).
+
+    .. math:: h_k^i = \sum_a v_a^i \Gamma_{ka},\qquad
+              f_a^i = -\kappa_e \sum_k h_k^i \Gamma_{ka},\qquad
+              \kappa_e = Q_{hg}\, \rho c\, V^{(d-1)/d} / 4
+
+    with :math:`\Gamma_k` the hourglass base vectors at the vertices (Flanagan-Belytschko,
+    without their correction for distorted cells).
+
+    Args:
+        v: nodal velocities, flattened (nnodes * g,), m/s.
+        dofs: (ncells, nverts) P1 node of every cell vertex.
+        gamma: (nmodes, nverts) hourglass base vectors (+-1).
+        coef: (ncells,) kappa_e, kg/s (per unit depth in 2D).
+        g: geometric dimension.
+        out: nodal forces, flattened, N (added to; serial: the scatter is race-free).
+    """
+    nm, nv = gamma.shape
+    for c in range(dofs.shape[0]):
+        for k in range(nm):
+            for i in range(g):
+                h = 0.0
+                for a in range(nv):
+                    h += v[dofs[c, a] * g + i] * gamma[k, a]
+                h *= coef[c]
+                for a in range(nv):
+                    out[dofs[c, a] * g + i] -= h * gamma[k, a]

@@ -71,6 +71,9 @@ class ExplicitBody:
         name: the body's name (unique within a Simulation).
         bulk_viscosity: (Q1, Q2) quadratic and linear bulk-viscosity coefficients (DYNA3D
             defaults 1.5, 0.06); (0, 0) switches it off.
+        hourglass: viscous hourglass coefficient ``Q_hg`` of one-point quadrilaterals and
+            hexahedra (``quadrature_degree=1``; default 0.1 there, as DYNA3D; 0 switches
+            it off). Not used with other rules or cell types.
 
     Attributes:
         u, v, a: displacement (m), velocity (m/s), acceleration (m/s^2) Functions.
@@ -82,7 +85,8 @@ class ExplicitBody:
     """
 
     def __init__(self, mesh, material: Material, *, quadrature_degree: int | None = None,
-                 name: str = "fe", bulk_viscosity: tuple[float, float] = (1.5, 0.06)):
+                 name: str = "fe", bulk_viscosity: tuple[float, float] = (1.5, 0.06),
+                 hourglass: float | None = None):
         if not isinstance(material, Material):
             raise TypeError(f"material must be a fenics_sph.materials.Material, got {material!r}")
         if not hasattr(mesh, "geometry") or not hasattr(mesh, "topology"):
@@ -103,6 +107,15 @@ class ExplicitBody:
         q1, q2 = (float(c) for c in bulk_viscosity)
         if q1 < 0.0 or q2 < 0.0:
             raise ValueError(f"bulk_viscosity={bulk_viscosity!r}: coefficients must be >= 0")
+        tensor_cell = cname in ("quadrilateral", "hexahedron")
+        if hourglass is None:
+            hourglass = 0.1 if (tensor_cell and quadrature_degree == 1) else 0.0
+        hourglass = float(hourglass)
+        if not 0.0 <= hourglass <= 1.0:
+            raise ValueError(f"hourglass={hourglass!r}: the coefficient must lie in [0, 1]")
+        if hourglass > 0.0 and not (tensor_cell and quadrature_degree == 1):
+            raise ValueError(f"hourglass={hourglass!r}: hourglass control is for one-point "
+                             "quadrilaterals and hexahedra (quadrature_degree=1)")
         self.name = str(name)
         self.mesh = mesh
         self.comm = mesh.comm
@@ -121,6 +134,7 @@ class ExplicitBody:
         self.mass = fem.Function(V, name="mass")
         self.force = fem.Function(V, name="force")
         self._f_int = fem.Function(V)
+        self._f_hg = fem.Function(V)
         self._f_ext = fem.Function(V)
         imap = V.dofmap.index_map
         self._n_owned_nodes = imap.size_local
@@ -159,6 +173,19 @@ class ExplicitBody:
         node_of_geom = np.empty(mesh.geometry.x.shape[0], dtype=np.int64)
         node_of_geom[gd.ravel()] = vd.ravel()
         self._node_of_geom = node_of_geom
+        self._cell_dofs = vd[: cmap.size_local].astype(np.int64)
+        self._hourglass = hourglass
+        if hourglass > 0.0:
+            # +-1 natural coordinates of the vertices, dolfinx's tensor-product order
+            s = np.array([[(a >> b) & 1 for b in range(tdim)] for a in range(2 ** tdim)],
+                         dtype=float) * 2.0 - 1.0
+            modes = ([s[:, 0] * s[:, 1]] if tdim == 2 else
+                     [s[:, 0] * s[:, 1], s[:, 1] * s[:, 2], s[:, 0] * s[:, 2],
+                      s[:, 0] * s[:, 1] * s[:, 2]])
+            self._gamma = np.ascontiguousarray(np.array(modes))
+        self.hourglass_work = 0.0
+        self._fh_prev = None
+        self._dt_last = 0.0
         self._X0 = mesh.geometry.x.copy()
         self._X0_nodes = _compat.dof_coordinates(V).copy()  # reference node coordinates
         if not np.allclose(self._X0_nodes[node_of_geom], self._X0):
@@ -481,6 +508,7 @@ class ExplicitBody:
         gradv = kin[:, : g * g].reshape(n, g, g)
         detj = np.ascontiguousarray(kin[:, g * g])
         st = self.state
+        self._detj_last = detj
         bad = _kernels.kinematics(gradv, detj, self._detj0, self.material.rho0,
                                   self._D, self._W, st.rho)
         self._update_lengths(detj)
@@ -518,6 +546,17 @@ class ExplicitBody:
         fi[:] = 0.0
         fem.assemble_vector(fi, self._f_int_form)
         _compat.scatter_reverse_add(self._f_int.x)
+        if self._hourglass > 0.0:
+            fh = self._f_hg.x.array
+            fh[:] = 0.0
+            vol = np.abs(self._detj_last) * self._qweights[0]
+            coef = (0.25 * self._hourglass * self.state.rho * self._c
+                    * vol ** ((self.gdim - 1.0) / self.gdim))
+            _kernels.hourglass_forces(self.v.x.array, self._cell_dofs, self._gamma, coef,
+                                      self.gdim, fh)
+            _compat.scatter_reverse_add(self._f_hg.x)
+            no = self._n_owned
+            fi[:no] -= fh[:no]
         t1 = time.perf_counter()
         self.timings["assembly"] += t1 - t0
         fe = self._f_ext.x.array
@@ -560,6 +599,14 @@ class ExplicitBody:
         v = self.v.x.array
         m = self.mass.x.array[:no]
         v_old = v[:no].copy()
+        if self._hourglass > 0.0:
+            # booked as the kinetic energy 1/2 m v- . v+ sees it:
+            # 1/2 v^(n-1/2) . (dt_n f^n + dt_(n-1) f^(n-1))
+            fh = self._f_hg.x.array[:no]
+            prev = 0.0 if self._fh_prev is None else self._dt_last * (self._fh_prev @ v_old)
+            self.hourglass_work -= 0.5 * (dt_n * float(fh @ v_old) + float(prev))
+            self._fh_prev = fh.copy()
+            self._dt_last = dt_n
         self._v_prev = v_old
         v_new = v_old + dt_n * self.force.x.array[:no] / m
         self.external_work += self._apply_dashpots(v_old, v_new, m, dt_n)
@@ -637,6 +684,7 @@ class ExplicitBody:
         d = {k: np.array(v, copy=True) for k, v in d.items()}
         d["scalars"] = {"t": self._t, "step": self._step, "external_work": self.external_work,
                         "viscous_work": self.viscous_work,
+                        "hourglass_work": self.hourglass_work,
                         "has_v_prev": self._v_prev is not None}
         return d
 
@@ -660,6 +708,7 @@ class ExplicitBody:
         self._t, self._step = float(sc["t"]), int(sc["step"])
         self.external_work = float(sc["external_work"])
         self.viscous_work = float(sc["viscous_work"])
+        self.hourglass_work = float(sc.get("hourglass_work", 0.0))
         self._set_geometry(self.u.x.array)
         g = self.gdim
         _kernels.assembly_stress(self.state.stress, self._q, g, self._sig_asm)
@@ -679,11 +728,11 @@ class ExplicitBody:
         vp = v if self._v_prev is None else self._v_prev
         ke = 0.5 * float(self.mass.x.array[:no] @ (v * vp))
         ie = float(self._qp_mass @ self.state.e)
-        loc = np.array([ke, ie, self.external_work, self.viscous_work])
+        loc = np.array([ke, ie, self.external_work, self.viscous_work, self.hourglass_work])
         tot = np.zeros_like(loc)
         self.comm.Allreduce(loc, tot, op=MPI.SUM)
-        return {"kinetic": tot[0], "internal": tot[1] + tot[3], "external_work": tot[2],
-                "viscous_work": tot[3]}
+        return {"kinetic": tot[0], "internal": tot[1] + tot[3] + tot[4],
+                "external_work": tot[2], "viscous_work": tot[3], "hourglass_work": tot[4]}
 
     def total_mass(self) -> float:
         """Total lumped mass of the body, kg (collective; one component)."""
