@@ -678,13 +678,17 @@ class ExplicitBody:
         d = {"u": self.u.x.array, "v": self.v.x.array, "a": self.a.x.array,
              "q": self._q, "c": self._c, "length": self._length, "D": self._D, "W": self._W,
              "v_prev": (self._v_prev if self._v_prev is not None
-                        else np.full(self._n_owned, np.nan))}
+                        else np.full(self._n_owned, np.nan)),
+             "fh_prev": (self._fh_prev if self._fh_prev is not None
+                         else np.full(self._n_owned, np.nan))}
         for k, arr in self.state.arrays().items():
             d[f"state.{k}"] = arr
         d = {k: np.array(v, copy=True) for k, v in d.items()}
         d["scalars"] = {"t": self._t, "step": self._step, "external_work": self.external_work,
                         "viscous_work": self.viscous_work,
                         "hourglass_work": self.hourglass_work,
+                        "dt_last": self._dt_last,
+                        "has_fh_prev": self._fh_prev is not None,
                         "has_v_prev": self._v_prev is not None}
         return d
 
@@ -709,6 +713,9 @@ class ExplicitBody:
         self.external_work = float(sc["external_work"])
         self.viscous_work = float(sc["viscous_work"])
         self.hourglass_work = float(sc.get("hourglass_work", 0.0))
+        self._dt_last = float(sc.get("dt_last", 0.0))
+        self._fh_prev = (np.array(d["fh_prev"], copy=True) if sc.get("has_fh_prev", False)
+                         else None)
         self._set_geometry(self.u.x.array)
         g = self.gdim
         _kernels.assembly_stress(self.state.stress, self._q, g, self._sig_asm)
