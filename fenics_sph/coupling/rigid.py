@@ -16,6 +16,8 @@ import math
 import numpy as np
 from mpi4py import MPI
 
+from fenics_sph.errors import SimulationError
+
 __all__ = ["RigidBody"]
 
 
@@ -173,8 +175,6 @@ class RigidBody:
 
     def check_forces(self, step: int, t: float) -> None:
         if not np.all(np.isfinite(self.force)):
-            from fenics_sph.simulation import SimulationError
-
             raise SimulationError(f"body {self.name!r}: non-finite contact force at step "
                                   f"{step}, t = {t:.6e} s")
 
