@@ -90,6 +90,7 @@ class Simulation:
         self._outputs: list = []
         self._hooks: list[tuple[Callable, int]] = []
         self._t_stop: float | None = None
+        self._landing_steps = 50
         self.restarted_from: str | None = None   # the checkpoint a restart read
 
     # -- set-up -----------------------------------------------------------------------
@@ -155,13 +156,14 @@ class Simulation:
                 self.contact.add_forces(self.bodies)
             dt_next = self.critical_dt()
             if self._t_stop is not None:
-                # land on the stop time in one or two equal steps: a lone sliver of a step
-                # after full ones makes the variable-step scheme unstable near the limit
+                # land on the stop time with equal steps over the last stretch: an abrupt
+                # change of the step (a sliver at the end) pumps energy into the highest
+                # modes of the variable-step scheme near its limit; spread over k steps the
+                # step changes by at most 1/k
                 remaining = self._t_stop - t
-                if remaining <= dt_next * (1.0 + 1e-12):
-                    dt_next = remaining
-                elif remaining < 2.0 * dt_next:
-                    dt_next = 0.5 * remaining
+                k = math.ceil(remaining / dt_next * (1.0 - 1e-12))
+                if k <= self._landing_steps:
+                    dt_next = remaining / k
             if not (math.isfinite(dt_next) and dt_next > 0.0):
                 raise SimulationError(
                     f"step {n}, t = {t:.6e} s: the critical time step is {dt_next!r}")
@@ -188,8 +190,8 @@ class Simulation:
             progress: float | None = None) -> "Simulation":
         """Step until ``t_end`` (s, > current time) or ``max_steps`` steps.
 
-        The run lands on ``t_end`` exactly: the last one or two steps share the remaining
-        time equally (never a lone sliver of a step, which destabilises the scheme).
+        The run lands on ``t_end`` exactly with equal steps over the last stretch (at most
+        50 steps; an abrupt change of the step destabilises the scheme near its limit).
         ``progress``: log a line every that many seconds of wall time (rank 0).
         """
         try:
