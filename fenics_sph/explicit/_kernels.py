@@ -131,16 +131,8 @@ def _quad_area(x, a, b, c, d):
 
 @njit(cache=True, inline="always")
 def _tri_area(x, a, b, c):
-    p0 = x[b, 0] - x[a, 0]
-    p1 = x[b, 1] - x[a, 1]
-    p2 = x[b, 2] - x[a, 2]
-    r0 = x[c, 0] - x[a, 0]
-    r1 = x[c, 1] - x[a, 1]
-    r2 = x[c, 2] - x[a, 2]
-    c0 = p1 * r2 - p2 * r1
-    c1 = p2 * r0 - p0 * r2
-    c2 = p0 * r1 - p1 * r0
-    return 0.5 * np.sqrt(c0 * c0 + c1 * c1 + c2 * c2)
+    """Area of the triangle a-b-c: the quadrilateral formula with a repeated vertex."""
+    return _quad_area(x, a, a, b, c)
 
 
 @njit(cache=True, parallel=True)
