@@ -6,47 +6,52 @@
 #       format_name: light
 # ---
 
-# # A rigid half cylinder dropped on water (thesis ch. 6)
+# # A half cylinder dropped on water (thesis ch. 6)
 #
-# The CAST drop tests (Politecnico di Milano): a half cylinder of radius $R = 121$ mm and
-# length 1 m, 20 kg, falls curved side first onto still water at $V_0$ = 3.3, 7.8 or
-# 10.6 m/s. Measured peak accelerations (CFC 1000): 20.2-22.8 g, 41.1-41.5 g and
-# 81.0-82.9 g; at 10.6 m/s the pulse lasts about 9.7 ms. The thesis got 83.5-84.0 g and a
+# The CAST drop tests (Politecnico di Milano): a half cylinder of beech plies, radius
+# $R = 121$ mm, length 1 m, 20 kg, falls curved side first onto still water at $V_0$ =
+# 3.3, 7.8 or 10.6 m/s. Accelerometers on the top face at the two ends, sampled at
+# 12.5 kHz, CFC 1000: peaks 20.2-22.8 g, 41.1-41.5 g and 81.0-82.9 g; at 10.6 m/s the
+# pulse lasts about 9.7 ms. The thesis got 19.1-20.5, 61.5-62.3 and 83.5-84.0 g, and a
 # 7 ms pulse at 10.6 m/s.
 #
-# Model (axes: $x$ across the cylinder, $y$ up, $z$ along its axis): the quarter model
-# $x \ge 0$, $z \ge 0$ with symmetry planes $x = 0$ and $z = 0$, so the cylinder part is
-# $L/2 = 0.5$ m long, carries $M = 20/4 = 5$ kg and only translates in $y$.
+# What the thesis modelled (ch. 6.2.1), and what this demo does by default:
 #
-# * **Water**: SPH particles on a lattice of spacing $dp$ = 1.5 cm ($h$ = 1.7 cm) filling
-#   $0 < x < 25$ cm, $-30 < y < 0$ cm, $0 < z < 60$ cm (the thesis's 60 x 25 x 30 cm block;
-#   12 000 particles), a `Fluid` with the Mie-Gruneisen EOS of thesis Table 6.2
-#   ($\rho_0 = 1000$ kg/m$^3$, $C_0 = 1482.9$ m/s, $S_1 = 2.0367$, $\Gamma_0 = 1$,
-#   $a = 0.5$), Monaghan's viscosity $\alpha = 0.02$, $\beta = 0$ (with $\alpha = 1$ and
-#   the physical sound speed the water acted like syrup and stopped the cylinder within
-#   3 ms). The symmetry planes and
-#   free-slip walls at the bottom and the two outer sides are ghost-particle planes. No
-#   gravity in the water: over 40 ms hydrostatics does not matter next to the impact
-#   pressures, and the block then starts in equilibrium.
-# * **Cylinder**: rigid (`fenics_sph.coupling.RigidBody`), seen by the water through points
-#   of spacing $dp$ placed $dp/2$ inside its curved surface and its end face (so that the
-#   contact, acting at $r < dp$, starts when the water surface reaches the cylinder). The
-#   points are continued by a band of $2h$ across each symmetry plane: a water particle near
-#   a plane then feels the mirrored half of the cylinder too, and the forces on the band
-#   points stand in for those of the water's mirror images on the real points, so the
-#   resultant is the quarter model's. Gravity $g = 9.81$ m/s$^2$ acts on the cylinder.
-# * **Contact**: the potential of theory.md section 5 (smooth form, $n = 4$) with
-#   $K = k_K \rho_0 C_0^2$, $k_K = 0.01$, and persistency on (no force while a pair
-#   separates: the water does not stick to the cylinder; this dissipates energy, reported).
-#
-# The accelerometer reading is $a = F_y / M$ with $F_y$ the contact force on the cylinder,
-# sampled every step and CFC 1000 filtered (SAE J211, `fenics_sph.io.cfc_filter`) as in
-# the tests; peak $a/g$ and the pulse length (time between the first and last crossing of
-# 10% of the peak, and the width at half the peak) go to `results.json`.
+# * **Cylinder**: an *elastic* FE body, 3740 hexahedra for the quarter, Young's modulus
+#   0.6 GPa ("lower than the actual value for beech, such that it behaves approximately
+#   as a rigid body but without affecting the timestep"; 12 GPa changed the peak by 1%).
+#   Here: gmsh hexahedra of the quarter cross-section (an O-grid: 6 x 6 core, 5 radial
+#   cells, 39 layers along the 0.5 m: 3744 hexahedra), one-point quadrature with
+#   DYNA3D's viscous hourglass control, `LinearElastic(0.6 GPa, nu = 0.3)`, the density
+#   that makes the quarter weigh 20/4 = 5 kg, symmetry-plane BCs on $x = 0$ and $z = 0$.
+#   `--cylinder rigid` keeps the earlier rigid body of contact points
+#   (`fenics_sph.coupling.RigidBody`), `--cylinder rigid-fe` the same mesh made rigid.
+# * **Accelerations** at three FE nodes (thesis Fig. 6.8; the figure is not in the OCR
+#   text, so the positions are read from the description): "576", on the top face at the
+#   end, where an accelerometer was ($x = 0$, top, $z = 0.45$ m); "181", the centre of
+#   mass ($x = 0$, $4R/3\pi$ below the top, $z = 0$); "544", near the centre of mass but
+#   off the symmetry planes ($x = 4$ cm, 5 cm below the top, $z = 10$ cm). They are
+#   `fenics_sph.io.Probe` histories of the nodes' accelerations (every step), CFC 1000
+#   filtered (`Probe.filtered`), plus the body's mass-weighted mean acceleration
+#   (`"rigid_acceleration"`, what a rigid body would read). Gravity acts on the cylinder
+#   and is taken out of the readings (an accelerometer reads `a - g`).
+# * **Water**: SPH on a lattice of spacing $dp$ = 1.5 cm ($h$ = 1.7 cm) filling the
+#   thesis's 25 x 30 x 60 cm block ($0 < x < 25$ cm, $-30 < y < 0$, $0 < z < 60$ cm;
+#   12 000 particles against the thesis's 12 800), a `Fluid` with the Mie-Gruneisen EOS
+#   of Table 6.2 ($\rho_0 = 1000$ kg/m$^3$, $C_0 = 1482.9$ m/s, $S_1 = 2.0367$,
+#   $\Gamma_0 = 1$, $a = 0.5$), Monaghan's viscosity $\alpha = 0.02$, $\beta = 0$ (the
+#   thesis gives no values; $\alpha = 1$ with the physical sound speed acts like syrup,
+#   docs/validation.md). The symmetry planes and free-slip walls at the bottom and the
+#   two outer sides are ghost-particle planes. No gravity in the water (the thesis
+#   ignored gravity).
+# * **Contact**: the potential of theory.md section 5, $n = 4$, persistency on (the
+#   thesis's final runs, ch. 6.2.8). The thesis's $K = 2.0$ is in its code's units
+#   (cm, g, us: its Table 6.2 gives $C_0 = 0.14829$ cm/us), i.e. 2.0 Mbar = 2e11 Pa
+#   $= 91\,\rho_0 C_0^2$; `--K` gives $K/\rho_0 C_0^2$.
 #
 # Run: `python demos/cylinder_water_impact.py` (full resolution, 10.6 m/s, 40 ms);
-# `--quick` (spacing 3.5 cm, 6 ms: a smoke run, far from converged); `--speed 3.3` etc. Output in
-# `demos/out/cylinder_water_impact/`.
+# `--quick` (spacing 3.5 cm, a coarse mesh, 6 ms: a smoke run, far from converged);
+# `--speed 3.3` etc. Output in `demos/out/cylinder_water_impact/`.
 
 # +
 import argparse
@@ -61,15 +66,25 @@ from mpi4py import MPI
 import fenics_sph as fs
 from fenics_sph.io.cfc import cfc_filter
 
-parser = argparse.ArgumentParser(description="rigid half cylinder on water (ch. 6)")
+parser = argparse.ArgumentParser(description="half cylinder dropped on water (ch. 6)")
 parser.add_argument("--quick", action="store_true", help="coarse and short (the tests)")
 parser.add_argument("--speed", type=float, default=10.6, help="impact speed, m/s")
 parser.add_argument("--spacing", type=float, default=None, help="particle spacing, m")
 parser.add_argument("--t-end", type=float, default=None, help="end time, s")
 parser.add_argument("--K", type=float, default=0.01, help="K / (rho0 C0^2)")
+parser.add_argument("--form", choices=("smooth", "thesis"), default="smooth",
+                    help="contact potential: the thesis's (force jump at r = dp) or smooth")
+parser.add_argument("--persistency", type=int, choices=(0, 1), default=1)
 parser.add_argument("--alpha", type=float, default=0.02, help="SPH artificial viscosity")
-parser.add_argument("--cylinder", choices=("points", "fe"), default="points",
-                    help="contact points on the surface, or a gmsh FE mesh made rigid")
+parser.add_argument("--courant", type=float, default=0.6,
+                    help="SPH Courant number (dt = 0.9 courant h / (c + |v|))")
+parser.add_argument("--mass", type=float, default=5.0,
+                    help="mass of the quarter model, kg (the 20 kg specimen / 4)")
+parser.add_argument("--E", type=float, default=0.6e9, help="cylinder Young's modulus, Pa")
+parser.add_argument("--cylinder", choices=("fe", "rigid", "rigid-fe"), default="fe",
+                    help="elastic FE mesh (thesis), rigid contact points, or the mesh rigid")
+parser.add_argument("--mesh", type=int, nargs=3, default=None, metavar=("CORE", "RAD", "LEN"),
+                    help="hexahedra of the quarter: core cells per side, radial, along z")
 parser.add_argument("--out", default=None)
 args, _ = parser.parse_known_args()
 comm = MPI.COMM_WORLD
@@ -82,14 +97,19 @@ quick = args.quick
 measured = {10.6: (81.0, 82.9), 7.8: (41.1, 41.5), 3.3: (20.2, 22.8)}
 thesis = {10.6: (83.5, 84.0), 7.8: (61.5, 62.3), 3.3: (19.1, 20.5)}
 
-R, L_half, M = 0.121, 0.5, 20.0 / 4.0
+R, L_half, M = 0.121, 0.5, args.mass
 dp = args.spacing or (0.035 if quick else 0.015)
 h = dp * 1.7 / 1.5
 t_end = args.t_end or (0.006 if quick else 0.040)
+n_core, n_rad, n_len = args.mesh or ((3, 2, 16) if quick else (6, 5, 39))
 V0, g = args.speed, 9.81
 W, D, Lw = 0.25, 0.30, 0.60
 water_mat = fs.materials.Fluid(1000.0, fs.materials.MieGruneisen.water())
 rho0, C0 = 1000.0, water_mat.eos.C
+for nm, val in (("speed", V0), ("K", args.K), ("E", args.E), ("courant", args.courant),
+                ("mass", M)):
+    if not val > 0.0:
+        raise SystemExit(f"--{nm.lower()}={val}: must be > 0")
 # -
 
 # The water block and its planes.
@@ -99,91 +119,152 @@ rho0, C0 = 1000.0, water_mat.eos.C
 # particles (their ghost images then sit dp from them)
 W, D, Lw = (max(round(s / dp), 1) * dp for s in (W, D, Lw))
 water = fs.particles.ParticleBody.box([0.0, -D, 0.0], [W, 0.0, Lw], dp, material=water_mat,
-                                      h_factor=h / dp, name="water", alpha=args.alpha, beta=0.0)
+                                      h_factor=h / dp, name="water", alpha=args.alpha,
+                                      beta=0.0, courant=args.courant)
 for point, normal in (([0, 0, 0], [1, 0, 0]), ([0, 0, 0], [0, 0, 1]),
                       ([W, 0, 0], [1, 0, 0]), ([0, 0, Lw], [0, 0, 1]),
                       ([0, -D, 0], [0, 1, 0])):
     water.symmetry_plane(point, normal)
-# -
-
-# The cylinder's contact points: the curved surface at radius $R - dp/2$, angles
-# $\varphi$ from the bottom in $[0, \pi/2]$ (continued below 0 by the band), along
-# $0 < z < L/2$ (continued below 0), and the end face $z = L/2 - dp/2$. The lowest point
-# starts $0.1\,dp$ beyond the contact distance above the water.
-
-# +
-r_p = R - 0.5 * dp
-n_phi = max(round(0.5 * np.pi * r_p / dp), 1)
-dphi = 0.5 * np.pi / n_phi
-n_band = int(np.ceil(2.0 * h / dp))
-phis = (np.arange(-n_band, n_phi) + 0.5) * dphi
-zs = (np.arange(-n_band, round(L_half / dp)) + 0.5) * dp
 y_top = float(water.x[:, 1].max())      # the top particles, dp/2 below the surface y = 0
-y_c = y_top + 0.5 * dp + R + 0.1 * dp     # cylinder axis height at t = 0
-P, Z = np.meshgrid(phis, zs, indexing="ij")
-curved = np.stack([r_p * np.sin(P).ravel(), y_c - r_p * np.cos(P).ravel(), Z.ravel()], 1)
-gx = (np.arange(-n_band, int(np.ceil(R / dp))) + 0.5) * dp
-gy = y_c - (np.arange(int(np.ceil(R / dp))) + 0.5) * dp
-GX, GY = np.meshgrid(gx, gy, indexing="ij")
-inside = np.hypot(GX, GY - y_c) < r_p - 0.5 * dp
-end = np.stack([GX[inside], GY[inside], np.full(inside.sum(), L_half - 0.5 * dp)], 1)
-points = np.concatenate([curved, end])
-cylinder = fs.coupling.RigidBody(points, M, spacing=dp, velocity=[0.0, -V0, 0.0],
-                                 gravity=[0.0, -g, 0.0], free=[False, True, False],
-                                 name="cylinder")
 # -
 
-# Alternatively (`--cylinder fe`) the quarter of the half cylinder is meshed with gmsh
-# (tetrahedra of size dp) and made rigid: `RigidBody.from_fe` takes the FE body's boundary
-# vertices as contact points, with the volumes of their lumped masses and the lengths of
-# their edges, as the FE-SPH coupling does. The vertices lie on the surface (contact starts
-# about dp/2 early, as the thesis remarks for FE nodes); those on the symmetry planes stand
-# in for the band.
+# The quarter cylinder's hexahedral mesh: the quarter disc $x \ge 0$, $y \le 0$ as an
+# O-grid (a square core of `CORE x CORE` cells and two curved blocks of `RAD` cells
+# radially), extruded along $z$ in `LEN` layers; axis at the origin, then lifted.
+
 
 # +
-if args.cylinder == "fe":
+def quarter_cylinder_hex(n_core: int, n_rad: int, n_len: int, y_axis: float):
+    """The dolfinx hexahedral mesh of the quarter half cylinder ``x >= 0``,
+    ``y <= y_axis``, ``0 <= z <= L/2`` (gmsh, transfinite O-grid), m."""
     import gmsh
     from dolfinx.io import gmshio
 
     gmsh.initialize()
     gmsh.option.setNumber("General.Terminal", 0)
     if comm.rank == 0:
-        occ = gmsh.model.occ
-        cyl = occ.addCylinder(0, 0, 0, 0, 0, L_half, R)
-        box = occ.addBox(0, -R, 0, R, R, L_half)       # the quarter x >= 0 below the axis
-        vols, _ = occ.intersect([(3, cyl)], [(3, box)])
-        occ.synchronize()
-        gmsh.model.addPhysicalGroup(3, [v[1] for v in vols], 1)
-        gmsh.option.setNumber("Mesh.CharacteristicLengthMax", dp)
+        geo = gmsh.model.geo
+        s, c45 = 0.5 * R, np.sqrt(0.5)
+        xy = {"O": (0, 0), "P1": (s, 0), "P2": (0.9 * s, -0.9 * s), "P3": (0, -s),
+              "Q1": (R, 0), "Q2": (R * c45, -R * c45), "Q3": (0, -R)}
+        p = {k: geo.addPoint(x, y + y_axis, 0.0) for k, (x, y) in xy.items()}
+        ln = {}
+        for a, b in (("O", "P1"), ("P1", "P2"), ("P2", "P3"), ("P3", "O"), ("P1", "Q1"),
+                     ("Q2", "P2"), ("P3", "Q3")):
+            ln[a, b] = geo.addLine(p[a], p[b])
+        for a, b in (("Q1", "Q2"), ("Q2", "Q3")):
+            ln[a, b] = geo.addCircleArc(p[a], p["O"], p[b])
+        loops = ([ln["O", "P1"], ln["P1", "P2"], ln["P2", "P3"], ln["P3", "O"]],
+                 [ln["P1", "Q1"], ln["Q1", "Q2"], ln["Q2", "P2"], -ln["P1", "P2"]],
+                 [-ln["P2", "P3"], -ln["Q2", "P2"], ln["Q2", "Q3"], -ln["P3", "Q3"]])
+        surfaces = [geo.addPlaneSurface([geo.addCurveLoop(lp)]) for lp in loops]
+        geo.synchronize()
+        radial = {("P1", "Q1"), ("Q2", "P2"), ("P3", "Q3")}
+        for key, c in ln.items():
+            geo.mesh.setTransfiniteCurve(c, (n_rad if key in radial else n_core) + 1)
+        for sf in surfaces:
+            geo.mesh.setTransfiniteSurface(sf)
+            geo.mesh.setRecombine(2, sf)
+        ext = geo.extrude([(2, sf) for sf in surfaces], 0, 0, L_half, numElements=[n_len],
+                          recombine=True)
+        geo.synchronize()
+        gmsh.model.addPhysicalGroup(3, [e[1] for e in ext if e[0] == 3], 1)
         gmsh.model.mesh.generate(3)
     mesh, _, _ = gmshio.model_to_mesh(gmsh.model, comm, 0, gdim=3)
     gmsh.finalize()
-    vol_q = 0.25 * np.pi * R ** 2 * L_half
-    fe = fs.explicit.ExplicitBody(mesh, fs.materials.LinearElastic(0.6e9, 0.3, M / vol_q),
-                                  name="cylinder")
+    return mesh
+# -
+
+# The cylinder. FE (default): its boundary vertices lie on the surface, so the lowest one
+# starts 0.1 dp beyond the contact distance (the mean of the water's spacing and its own
+# edge length) above the top water particles. The three probe points and the body's
+# mean acceleration are recorded every step.
+
+# +
+probes = {}
+fe = None
+if args.cylinder in ("fe", "rigid-fe"):
+    import dolfinx
+    import ufl
+
+    y_c = y_top + R + 0.5 * (dp + L_half / n_len) + 0.1 * dp     # axis height at t = 0
+    mesh = quarter_cylinder_hex(n_core, n_rad, n_len, y_c)
+    vol = comm.allreduce(dolfinx.fem.assemble_scalar(
+        dolfinx.fem.form(1.0 * ufl.dx(domain=mesh))), op=MPI.SUM)
+    fe = fs.explicit.ExplicitBody(mesh, fs.materials.LinearElastic(args.E, 0.3, M / vol),
+                                  quadrature_degree=1, name="cylinder")
+if args.cylinder == "fe":
+    fe.symmetry_plane(lambda x: np.isclose(x[0], 0.0), [1.0, 0.0, 0.0])
+    fe.symmetry_plane(lambda x: np.isclose(x[2], 0.0), [0.0, 0.0, 1.0])
+    fe.initial_velocity([0.0, -V0, 0.0])
+    fe.body_force([0.0, -g, 0.0])
+    cylinder = fe
+    points = {"576": (0.0, y_c, 0.45), "181": (0.0, y_c - 4 * R / (3 * np.pi), 0.0),
+              "544": (0.04, y_c - 0.05, 0.10)}
+    for lbl, pt in points.items():
+        probes[lbl] = fs.io.Probe(fe, pt, "acceleration", name=f"node {lbl}",
+                                  path=None)
+    probes["mean"] = fs.io.Probe(fe, None, "rigid_acceleration", name="mass-weighted mean")
+elif args.cylinder == "rigid-fe":
     cylinder = fs.coupling.RigidBody.from_fe(fe, M, velocity=[0.0, -V0, 0.0],
                                              gravity=[0.0, -g, 0.0],
                                              free=[False, True, False])
-    cylinder.x += [0.0, y_top + R + 1.1 * dp, 0.0]
-contact = fs.coupling.ContactPotential(K=args.K * rho0 * C0 ** 2, n=4, persistency=True)
+else:
+    # contact points of spacing dp placed dp/2 inside the curved surface and the end
+    # face, continued by a band of 2h across each symmetry plane (a water particle near a
+    # plane then feels the mirrored half of the cylinder too)
+    r_p = R - 0.5 * dp
+    n_phi = max(round(0.5 * np.pi * r_p / dp), 1)
+    dphi = 0.5 * np.pi / n_phi
+    n_band = int(np.ceil(2.0 * h / dp))
+    phis = (np.arange(-n_band, n_phi) + 0.5) * dphi
+    zs = (np.arange(-n_band, round(L_half / dp)) + 0.5) * dp
+    y_c = y_top + 0.5 * dp + R + 0.1 * dp
+    P, Z = np.meshgrid(phis, zs, indexing="ij")
+    curved = np.stack([r_p * np.sin(P).ravel(), y_c - r_p * np.cos(P).ravel(), Z.ravel()], 1)
+    gx = (np.arange(-n_band, int(np.ceil(R / dp))) + 0.5) * dp
+    gy = y_c - (np.arange(int(np.ceil(R / dp))) + 0.5) * dp
+    GX, GY = np.meshgrid(gx, gy, indexing="ij")
+    inside = np.hypot(GX, GY - y_c) < r_p - 0.5 * dp
+    end = np.stack([GX[inside], GY[inside], np.full(inside.sum(), L_half - 0.5 * dp)], 1)
+    cylinder = fs.coupling.RigidBody(np.concatenate([curved, end]), M, spacing=dp,
+                                     velocity=[0.0, -V0, 0.0], gravity=[0.0, -g, 0.0],
+                                     free=[False, True, False], name="cylinder")
+contact = fs.coupling.ContactPotential(K=args.K * rho0 * C0 ** 2, n=4,
+                                       persistency=bool(args.persistency), form=args.form)
 sim = fs.Simulation([water, cylinder], contact=contact)
+for p in probes.values():
+    sim.history(p)
+n_fe = 0 if fe is None else fe.mesh.topology.index_map(3).size_global
 if comm.rank == 0:
+    what = (f"{n_fe} hexahedra (E = {args.E / 1e9:g} GPa)" if args.cylinder == "fe" else
+            f"rigid, {cylinder.n_owned} contact points")
     print(f"{water.n_owned} water particles (dp = {dp * 100:.1f} cm, h = {h * 100:.2f} cm), "
-          f"{cylinder.n_owned} cylinder points, V0 = {V0} m/s, to {t_end * 1e3:.0f} ms")
+          f"cylinder {what}, V0 = {V0} m/s, to {t_end * 1e3:.0f} ms")
 # -
 
-# Run, recording the cylinder's acceleration, velocity and penetration every step, and
-# writing the particles and the cylinder's points to XDMF every millisecond.
+# Run, recording the contact force on the cylinder (its resultant over the mass is the
+# rigid-body reading), the cylinder's mean velocity and the active contact pairs every
+# step; the particles and the mesh go to XDMF every millisecond.
 
 # +
-hist = {"t": [], "a": [], "v": [], "y": [], "pairs": []}
+hist = {"t": [], "F": [], "v": [], "pairs": []}
+
+
+def mean_velocity():
+    if fe is not None and args.cylinder == "fe":
+        no = fe.V.dofmap.index_map.size_local * 3
+        m = fe.mass.x.array[:no].reshape(-1, 3)[:, 1]
+        v = fe.v.x.array[:no].reshape(-1, 3)[:, 1]
+        mv = comm.allreduce(np.array([float(m @ v), float(m.sum())]), op=MPI.SUM)
+        return mv[0] / mv[1]
+    return float(cylinder.velocity[1])
 
 
 def record(s):
     hist["t"].append(s.t)
-    hist["a"].append(cylinder.acceleration[1])
-    hist["v"].append(cylinder.velocity[1])
-    hist["y"].append(cylinder.displacement[1])
+    hist["F"].append(float(contact.resultants.get(("cylinder", "water"), np.zeros(3))[1]))
+    hist["v"].append(mean_velocity())
     hist["pairs"].append(contact.active_pairs)
 
 
@@ -191,45 +272,79 @@ sim.add_hook(record)
 if comm.rank == 0:
     out.mkdir(parents=True, exist_ok=True)
 comm.barrier()
-# water particles and cylinder points every millisecond: open cylinder.xdmf in ParaView
 sim.output(fs.io.XDMF(out / "cylinder", every=1e-3,
-                      fields=("velocity", "pressure", "density")))
+                      fields=("displacement", "velocity", "acceleration", "pressure",
+                              "density")))
 wall = time.perf_counter()
 sim.run(t_end, progress=30.0)
 wall = time.perf_counter() - wall
 sim.close()
 e = sim.energies()
+# the stable steps at the end (before the Simulation's scale 0.9), s
+dt_limits = {"water": water.critical_dt(), "cylinder": cylinder.critical_dt(),
+             "contact": contact.critical_dt(sim.bodies)}
 t = np.array(hist["t"])
-a = np.array(hist["a"])
 # -
 
-# CFC 1000 filter, peak and pulse length; the time origin is the first contact.
+# CFC 1000 filter, peak and pulse length of every reading; the time origin is the first
+# contact. Pulse length: between the first and the last sample at or above 10% of the
+# peak (and the width at half the peak).
 
 # +
-t_f, a_f = cfc_filter(t, a, 1000)
 i0 = int(np.flatnonzero(np.array(hist["pairs"]) > 0)[0])
 t0 = t[i0]
-ipk = int(np.argmax(a_f))
-peak = float(a_f[ipk])
 
 
-def span(level):
-    above = np.flatnonzero(a_f >= level * peak)
-    return float(t_f[above[-1]] - t_f[above[0]])
+def reading(tt, a):
+    """Peak (g), its time after contact, pulse lengths of a CFC 1000 filtered history
+    (and the CFC 180 peak, for comparison)."""
+    t_f, a_f = cfc_filter(tt, a, 1000)
+    ipk = int(np.argmax(a_f))
+    peak = float(a_f[ipk])
+
+    def span(level):
+        above = np.flatnonzero(a_f >= level * peak)
+        return float(t_f[above[-1]] - t_f[above[0]])
+
+    peak180 = float(np.max(cfc_filter(tt, a, 180)[1]))
+    return {"peak_g_cfc1000": peak / g, "peak_time_after_contact_s": float(t_f[ipk] - t0),
+            "peak_g_cfc180": peak180 / g,
+            "peak_g_unfiltered": float(np.max(a)) / g, "pulse_length_10pct_s": span(0.1),
+            "pulse_width_half_peak_s": span(0.5)}, (t_f, a_f)
 
 
-a_raw_peak = float(a.max())
+readings, curves = {}, {}
+# contact force / mass: the rigid-body reading (for the FE body the same as the
+# mass-weighted mean acceleration without gravity, up to the symmetry constraints)
+readings["F/M"], curves["F/M"] = reading(t, np.array(hist["F"]) / M)
+for lbl, p in probes.items():
+    # the probes sample at the end of every step; an accelerometer reads a - g
+    readings[lbl], curves[lbl] = reading(p.times, p.values[:, 1] + g)
+main = "576" if "576" in readings else "F/M"
+# Newton's second law of the FE body: its mass-weighted mean acceleration without gravity
+# equals the contact force over its mass at every step (the contact forces enter the FE
+# force vector in the same step as the internal forces, which sum to zero)
+balance = None
+if "mean" in probes:
+    am = np.interp(t, probes["mean"].times, probes["mean"].values[:, 1]) + g
+    fm = np.array(hist["F"]) / M
+    balance = float(np.max(np.abs(am - fm)) / np.max(np.abs(fm)))
 results = {
-    "speed_m_s": V0, "spacing_m": dp, "h_m": h, "t_end_s": t_end, "quick": quick,
-    "water_particles": water.n_owned, "cylinder_points": cylinder.n_owned,
-    "cylinder": args.cylinder, "K_over_rho0_C0^2": args.K, "persistency": True, "alpha": args.alpha,
-    "peak_g_cfc1000": peak / g, "peak_time_after_contact_s": float(t_f[ipk] - t0),
-    "peak_g_unfiltered": a_raw_peak / g,
-    "pulse_length_10pct_s": span(0.1), "pulse_width_half_peak_s": span(0.5),
+    "speed_m_s": V0, "mass_kg": M, "spacing_m": dp, "h_m": h, "t_end_s": t_end, "quick": quick,
+    "water_particles": water.n_owned, "cylinder": args.cylinder,
+    "hexahedra": n_fe, "E_Pa": args.E if args.cylinder == "fe" else None,
+    "K_over_rho0_C0^2": args.K, "form": args.form, "persistency": bool(args.persistency),
+    "alpha": args.alpha, "courant": args.courant,
+    "reading": main, **readings[main], "readings": readings,
+    "momentum_balance_rel": balance,
     "measured_peak_g": measured.get(V0), "thesis_peak_g": thesis.get(V0),
-    "velocity_end_m_s": float(hist["v"][-1]), "penetration_end_m": -float(hist["y"][-1]),
+    "velocity_end_m_s": float(hist["v"][-1]),
     "contact_dissipated_J": e["contact_dissipated"], "energy_total_J": e["total"],
-    "steps": sim.step_count, "wall_s": wall, "ranks": comm.size,
+    "steps": sim.step_count, "dt_mean_s": t_end / max(sim.step_count, 1),
+    "dt_limits_end_s": dt_limits,
+    "wall_s": wall, "ranks": comm.size,
+    "fe_wall_s": None if fe is None else comm.allreduce(sum(fe.timings.values()),
+                                                          op=MPI.MAX),
 }
 if comm.rank == 0:
     print(json.dumps(results, indent=1))
@@ -238,16 +353,18 @@ if comm.rank == 0:
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    out.mkdir(parents=True, exist_ok=True)
     fig, ax = plt.subplots(1, 2, figsize=(12, 4))
-    ax[0].plot((t - t0) * 1e3, a / g, c="0.8", lw=0.5, label="unfiltered")
-    ax[0].plot((t_f - t0) * 1e3, a_f / g, label="CFC 1000")
+    ax[0].plot((t - t0) * 1e3, np.array(hist["F"]) / M / g, c="0.85", lw=0.5,
+               label="F/M unfiltered")
+    for lbl, (t_f, a_f) in curves.items():
+        ax[0].plot((t_f - t0) * 1e3, a_f / g, lw=1.2 if lbl == main else 0.8,
+                   label=f"{lbl} CFC 1000")
     if V0 in measured:
         ax[0].axhspan(*measured[V0], color="g", alpha=0.3, label="measured peak")
         ax[0].axhspan(*thesis[V0], color="r", alpha=0.2, label="thesis")
     ax[0].set(xlabel="t after contact [ms]", ylabel="a / g",
-              title=f"{V0} m/s, dp = {dp * 100:.1f} cm")
-    ax[0].legend()
+              title=f"{V0} m/s, dp = {dp * 100:.1f} cm, {args.cylinder}")
+    ax[0].legend(fontsize=7)
     ax[1].plot((t - t0) * 1e3, hist["v"])
     ax[1].set(xlabel="t after contact [ms]", ylabel="cylinder velocity [m/s]")
     fig.tight_layout()
@@ -257,25 +374,25 @@ if comm.rank == 0:
     pr = water.pressure if not callable(water.pressure) else water.pressure()
     sc = plt.scatter(water.x[sel, 0], water.x[sel, 1], c=np.asarray(pr)[sel] / 1e3, s=8,
                      cmap="coolwarm")
-    cs = np.abs(cylinder.x[:, 2] - 0.25) < 0.5 * dp + 1e-9
-    plt.plot(cylinder.x[cs, 0], cylinder.x[cs, 1], "k.", ms=3)
     plt.colorbar(sc, label="p [kPa]")
     plt.gca().set_aspect("equal")
-    plt.title(f"section z = 25 cm at t = {sim.t * 1e3:.1f} ms")
+    plt.title(f"water, section z = 25 cm at t = {sim.t * 1e3:.1f} ms")
     fig.savefig(out / "section.png", dpi=110)
     plt.close("all")
     (out / "results.json").write_text(json.dumps(results, indent=2))
-    np.savetxt(out / "acceleration.csv", np.stack([t_f - t0, a_f / g], 1), delimiter=",",
-               header="t after contact [s], a/g CFC1000")
+    cols = list(curves)
+    tm = curves[main][0]
+    np.savetxt(out / "acceleration.csv",
+               np.stack([tm - t0] + [np.interp(tm, *curves[c]) / g for c in cols], 1),
+               delimiter=",", header="t after contact [s]," + ",".join(
+                   f"a/g CFC1000 {c}" for c in cols))
     print(f"plots, acceleration.csv and results.json in {out}")
-    print(f"particles (XDMF, every ms): {out / 'cylinder.xdmf'}")
+    print(f"particles and mesh (XDMF, every ms): {out / 'cylinder.xdmf'}")
 # -
 
 # Checks: the cylinder is decelerated by the water (a positive peak, the velocity down
 # drops), the run stays finite. The comparison with the measured peaks is reported, not
-# asserted, because it does not hold yet: at 10.6 m/s the quick mode gives 1006 g and the
-# full resolution (15 ms) 412 g with a 6.9 ms pulse, against the measured 81.0-82.9 g and
-# 9.7 ms (docs/validation.md).
+# asserted (docs/validation.md has the figures).
 
-assert peak > 0.0 and np.all(np.isfinite(a))
+assert results["peak_g_cfc1000"] > 0.0 and np.all(np.isfinite(hist["F"]))
 assert abs(hist["v"][-1]) < V0

@@ -84,10 +84,16 @@ def test_block_impact_demo(tmp_path):
 
 @serial_only
 def test_cylinder_water_impact_quick(tmp_path):
+    """The elastic FE cylinder (thesis ch. 6) in quick mode: decelerated by the water,
+    the three thesis points and the mean read, Newton's law of the FE body holds at every
+    step (mean acceleration = contact force / mass), persistency dissipates."""
     r = _run("cylinder_water_impact.py", tmp_path)
-    assert r["quick"] and r["peak_g_cfc1000"] > 0.0
+    assert r["quick"] and r["cylinder"] == "fe" and r["reading"] == "576"
+    assert set(r["readings"]) == {"F/M", "576", "181", "544", "mean"}
+    for d in r["readings"].values():
+        assert d["peak_g_cfc1000"] > 0.0 and d["pulse_length_10pct_s"] > 0.0
+    assert r["momentum_balance_rel"] < 1e-9
     assert 0.0 < -r["velocity_end_m_s"] < r["speed_m_s"]
-    assert r["pulse_length_10pct_s"] > 0.0
     assert r["contact_dissipated_J"] >= 0.0
     assert (tmp_path / "acceleration.png").exists() and (tmp_path / "cylinder.xdmf").exists()
 
