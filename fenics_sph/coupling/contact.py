@@ -4,12 +4,14 @@ from __future__ import annotations
 
 import itertools
 import math
+import time
 
 import numpy as np
 from mpi4py import MPI
 
 from fenics_sph.coupling import _kernels
-from fenics_sph.coupling.participants import contact_points
+from fenics_sph.coupling._exchange import Halo, remap_rows
+from fenics_sph.coupling.participants import ParticlePoints, contact_points
 from fenics_sph.particles.kernels import kernel_kind, neighbours
 
 __all__ = ["ContactPotential"]
@@ -36,6 +38,16 @@ class ContactPotential:
     through their boundary vertices: volume from the lumped mass, spacing the local edge
     length, and the forces go into the FE force vector at those vertices' (owned) dofs in
     the same step as the internal forces.
+
+    In parallel the contact points of a body may be distributed (each rank holds some:
+    the owned boundary vertices of a distributed mesh, the owned particles of a
+    distributed particle body) or replicated (all on every rank). For each pair of bodies
+    every rank takes the points of the other body within reach of its own (``2 h_ij``;
+    bounding boxes are exchanged and every rank sends its points inside each other rank's
+    expanded box), each pair force is computed once, and the reaction on a point held by
+    another rank is sent back and added where the point is owned. Energy, active pairs,
+    resultants and the time step are reduced over all ranks; no rank gathers a whole
+    body. :attr:`timings` holds the wall time of the exchange, search and pair kernel.
 
     Args:
         K: stiffness, Pa (> 0); state it as a fraction of a natural scale such as
@@ -82,8 +94,17 @@ class ContactPotential:
         self.active_pairs = 0
         self.work = 0.0        # work of the contact forces on the bodies, J
         self._energy0 = None
-        self._prev = None      # (forces^(n), x^(n), x^(n-1)) per body, for the work
+        self._prev = None      # per body: gid, forces^(n), x^(n), x^(n-1), for the work
         self.resultants: dict[tuple[str, str], np.ndarray] = {}
+        #: wall time, s, of the contact's parts (summed over the steps, this rank):
+        #: ``exchange`` (point copies, reactions sent back and summed, migration of the
+        #: work bookkeeping), ``search``, ``forces`` (the pair kernel), ``reduce`` (the
+        #: global energy, pair count, resultants, time step) and ``total``
+        #: per pair (query body, source body): the source points this rank received from
+        #: the other ranks at the last force evaluation
+        self.halo_counts: dict[tuple[str, str], int] = {}
+        self.timings = dict.fromkeys(("exchange", "search", "forces", "reduce", "total",
+                                      "exchange_step"), 0.0)
 
     # -- set-up -------------------------------------------------------------------------
     def initialize(self, bodies) -> None:
@@ -105,101 +126,185 @@ class ContactPotential:
         if len(dims) > 1:
             raise ValueError(f"bodies in contact have different dimensions {sorted(dims)}")
         self.comm = bodies[0].comm
-        # bodies that interpenetrate by configuration
+        comm = self.comm
+        # query side of each pair: a distributed body where only one is; otherwise the
+        # body with more points, so that the smaller one is sent to the ranks around it
+        counts = {nm: (comm.allreduce(p.n, op=MPI.SUM) if p.distributed and comm.size > 1
+                       else p.n) for nm, p in self._points.items()}
+        order = []
         for a, b in self._pairs:
-            ta, tb = self._points[a], self._points[b]
-            xa, _, _, _, dpa, ha = ta.arrays()
-            xb, _, _, _, dpb, hb = tb.arrays()
+            da, db = self._dist(a), self._dist(b)
+            if (db and not da) or (da == db and counts[b] > counts[a]):
+                a, b = b, a
+            order.append((a, b))
+        self._order = order
+        # bodies that interpenetrate by configuration
+        for a, b in self._order:
+            xa, _, _, _, dpa, ha = self._points[a].arrays()
+            ga = self._points[a].gid()
+            (xb, _, _, _, dpb, hb), gb = self._sources(a, b, xa, ha, with_gid=True)[:2]
             msg = None
             if len(xa) and len(xb):
                 nl = neighbours(xa, ha, xb, hb, support=2.0)
                 i, j = _kernels.close_pairs(xa, dpa, xb, dpb, nl.offsets, nl.indices,
                                             xa.shape[1], self.overlap)
                 if i >= 0:
-                    msg = (f"bodies {a!r} and {b!r} overlap at t = 0: point {i} of {a!r} at "
-                           f"{xa[i].tolist()} and point {j} of {b!r} at {xb[j].tolist()} are "
-                           f"closer than {self.overlap} x their spacing")
-            msgs = [m for m in self.comm.allgather(msg) if m]
+                    msg = (f"bodies {a!r} and {b!r} overlap at t = 0: point {ga[i]} of {a!r} "
+                           f"at {xa[i].tolist()} and point {gb[j]} of {b!r} at "
+                           f"{xb[j].tolist()} are closer than {self.overlap} x their spacing")
+            msgs = [m for m in comm.allgather(msg) if m]
             if msgs:
                 raise ValueError(msgs[0])
+
+    def _dist(self, name) -> bool:
+        """Whether the points of ``name`` are split over the ranks (not replicated)."""
+        return bool(self._points[name].distributed) and self.comm.size > 1
+
+    def _sources(self, a, b, xa, ha, with_gid=False):
+        """The points of ``b`` that the local points of ``a`` see: the local ones, then
+        (``b`` distributed) the copies of the other ranks' points within reach.
+
+        Returns ``(arrays, gid, halo)``: the six contact arrays, the global ids (or
+        None), the :class:`Halo` (or None)."""
+        pb = self._points[b]
+        src = pb.arrays()
+        gid = pb.gid() if with_gid else None
+        if not self._dist(b):
+            return src, gid, None
+        t0 = time.perf_counter()
+        halo = Halo(self.comm, xa, ha, src[0], src[5])
+        extra = [gid] if with_gid else []
+        remote = halo.gather(*src, *extra)
+        src = tuple(np.concatenate([loc, rem]) for loc, rem in zip(src, remote[:6]))
+        if with_gid:
+            gid = np.concatenate([gid, remote[6].astype(np.int64)])
+        self.timings["exchange"] += time.perf_counter() - t0
+        return src, gid, halo
 
     # -- protocol -----------------------------------------------------------------------
     def add_forces(self, bodies) -> None:
         """Add the contact forces of the current positions into the bodies' force arrays
-        (collective). FE vertices are distributed over the ranks and serve as the query
-        points, so every pair is computed once; the forces they put on a replicated
-        particle body are summed over the ranks."""
+        (collective).
+
+        For each pair of bodies one is the query side (a distributed one if only one is).
+        Every rank takes its local query points and the source points within reach of
+        them: its own, and, for a distributed source body, copies from the other ranks
+        (:class:`~fenics_sph.coupling._exchange.Halo`). Each pair force is computed once,
+        on the rank of its query point; the reactions on copied points are sent back and
+        added where the point is owned, the reactions on a replicated body are summed over
+        the ranks. Between two replicated bodies every rank computes every pair (the same
+        numbers), counted once in the energy."""
         comm = self.comm
+        t_start = time.perf_counter()
+        ex0 = self.timings["exchange"]
         arrays = {nm: p.arrays() for nm, p in self._points.items()}
         forces = {nm: np.zeros((p.n, p.dim)) for nm, p in self._points.items()}
-        energy = np.zeros(2)  # (computed once on every rank, split over the ranks)
-        active = np.zeros(2)
+        partial = {}   # reactions on replicated bodies from distributed queries
+        dim = next(iter(self._points.values())).dim
+        red = np.zeros((len(self._order), 2 + dim))
         dt_min = math.inf
-        self.resultants = {}
-        for a, b in self._pairs:
-            pa, pb = self._points[a], self._points[b]
-            if pb.distributed and not pa.distributed:
-                a, b, pa, pb = b, a, pb, pa
+        t_search = t_kernel = 0.0
+        for k, (a, b) in enumerate(self._order):
             xa, va, Va, ma, dpa, ha = arrays[a]
-            src = arrays[b]
-            offset = 0
-            if pb.distributed and comm.size > 1:  # FE-FE: every rank sees all of b
-                counts = comm.allgather(pb.n)
-                offset = sum(counts[: comm.rank])
-                src = tuple(np.concatenate(comm.allgather(np.ascontiguousarray(arr)))
-                            for arr in src)
-            xb, vb, Vb, mb, dpb, hb = src
+            (xb, vb, Vb, mb, dpb, hb), _, halo = self._sources(a, b, xa, ha)
             fa = np.zeros_like(xa)
             fb = np.zeros_like(xb)
             e, dt, act = 0.0, math.inf, 0
             if len(xa) and len(xb):
+                t0 = time.perf_counter()
                 nl = neighbours(xa, ha, xb, hb, support=2.0, sort=False)
+                t1 = time.perf_counter()
                 e, dt, act = _kernels.contact_forces(
                     xa, va, Va, ma, dpa, ha, xb, vb, Vb, mb, dpb, hb, nl.offsets, nl.indices,
                     xa.shape[1], self.kind, self.K, self.n, self.persistency, fa, fb,
                     self._shift)
+                t_search += t1 - t0
+                t_kernel += time.perf_counter() - t1
             dt_min = min(dt_min, dt)
-            split = 1 if pa.distributed else 0
-            energy[split] += e
-            active[split] += act
-            if pa.distributed and comm.size > 1:  # the queries are split over the ranks
-                tot = np.empty_like(fb)
-                comm.Allreduce(fb, tot, op=MPI.SUM)
-                fb = tot
             forces[a] += fa
-            forces[b] += fb[offset: offset + pb.n]
-            res = fa.sum(axis=0)
-            if pa.distributed and comm.size > 1:
-                res = comm.allreduce(res, op=MPI.SUM)
-            self.resultants[(a, b)] = res
-            self.resultants[(b, a)] = -res
+            nb = self._points[b].n
+            self.halo_counts[(a, b)] = 0 if halo is None else halo.n_recv
+            if halo is not None:
+                t0 = time.perf_counter()
+                forces[b] += fb[:nb] + halo.scatter_back(fb[nb:])
+                self.timings["exchange"] += time.perf_counter() - t0
+            elif self._dist(a):
+                partial[b] = partial.get(b, 0.0) + fb
+            else:
+                forces[b] += fb
+            if self._dist(a) or comm.rank == 0:   # a replicated pair counts on rank 0
+                red[k, 0], red[k, 1], red[k, 2:] = e, act, fa.sum(axis=0)
+        t0 = time.perf_counter()
+        if partial:
+            names = sorted(partial)
+            loc = np.concatenate([partial[nm].ravel() for nm in names])
+            tot = np.empty_like(loc)
+            comm.Allreduce(loc, tot, op=MPI.SUM)
+            off = 0
+            for nm in names:
+                sz = partial[nm].size
+                forces[nm] += tot[off:off + sz].reshape(partial[nm].shape)
+                off += sz
+        self.timings["exchange"] += time.perf_counter() - t0
         for nm, p in self._points.items():
             p.add_forces(forces[nm])
-        split = np.array([energy[1], active[1]])
-        glob = np.empty_like(split)
-        comm.Allreduce(split, glob, op=MPI.SUM)
-        self._energy = energy[0] + glob[0]
-        self.active_pairs = int(active[0] + glob[1])
+        t0 = time.perf_counter()
+        glob = np.empty_like(red)
+        comm.Allreduce(red, glob, op=MPI.SUM)
         self._dt = comm.allreduce(dt_min, op=MPI.MIN)
+        self.timings["reduce"] += time.perf_counter() - t0
+        self._energy = float(glob[:, 0].sum())
+        self.active_pairs = int(round(glob[:, 1].sum()))
+        self.resultants = {}
+        for k, (a, b) in enumerate(self._order):
+            self.resultants[(a, b)] = glob[k, 2:].copy()
+            self.resultants[(b, a)] = -glob[k, 2:]
         self._accumulate_work(forces, arrays)
         if self._energy0 is None:
             self._energy0 = self._energy
+        self.timings["search"] += t_search
+        self.timings["forces"] += t_kernel
+        self.timings["total"] += time.perf_counter() - t_start
+        self.timings["exchange_step"] = self.timings["exchange"] - ex0
 
     def _accumulate_work(self, forces, arrays) -> None:
         """Work of the previous step's contact forces, ``f^(n-1) . (x^n - x^(n-2)) / 2``
-        (the displacement a central-difference force drives; ``x^(-1) = x^0``)."""
-        w = 0.0
+        (the displacement a central-difference force drives; ``x^(-1) = x^0``).
+
+        The previous forces and positions are kept per body with the points' global ids;
+        when a distributed body's particles have migrated since (its ids differ on some
+        rank), they are carried to the new layout first (:func:`remap_rows`)."""
+        comm = self.comm
+        prev = self._prev
         x_now = {nm: np.array(arrays[nm][0], copy=True) for nm in self._points}
-        if self._prev is not None:
-            f_prev, x_prev, x_prevprev = self._prev
-            for nm, p in self._points.items():
-                if not p.distributed and self.comm.rank != 0:
-                    continue  # a replicated body's work is counted once
-                w += 0.5 * float(np.sum(f_prev[nm] * (x_now[nm] - x_prevprev[nm])))
-            self.work += self.comm.allreduce(w, op=MPI.SUM)
-            self._prev = (forces, x_now, x_prev)
-        else:
-            self._prev = (forces, x_now, x_now)
+        gids = {nm: p.gid() for nm, p in self._points.items()}
+        if prev is None:
+            self._prev = {nm: {"gid": gids[nm], "f": forces[nm], "x": x_now[nm],
+                               "xp": x_now[nm]} for nm in self._points}
+            return
+        # (a distributed body renumbers its rows at a migration also on one rank)
+        moving = [nm for nm, p in self._points.items()
+                  if p.distributed and isinstance(p, ParticlePoints)]
+        if moving:
+            t0 = time.perf_counter()
+            flags = np.array([0 if np.array_equal(prev[nm]["gid"], gids[nm]) else 1
+                              for nm in moving])
+            flags_all = np.empty_like(flags)
+            comm.Allreduce(flags, flags_all, op=MPI.MAX)
+            for nm, changed in zip(moving, flags_all):
+                if changed:
+                    st = prev[nm]
+                    st["f"], st["x"], st["xp"] = remap_rows(
+                        comm, st["gid"], gids[nm], [st["f"], st["x"], st["xp"]])
+            self.timings["exchange"] += time.perf_counter() - t0
+        w = 0.0
+        for nm in self._points:
+            st = prev[nm]
+            if self._dist(nm) or comm.rank == 0:   # a replicated body counts once
+                w += 0.5 * float(np.sum(st["f"] * (x_now[nm] - st["xp"])))
+            self._prev[nm] = {"gid": gids[nm], "f": forces[nm], "x": x_now[nm],
+                              "xp": st["x"]}
+        self.work += comm.allreduce(w, op=MPI.SUM)
 
     def critical_dt(self, bodies) -> float:
         """Stable time step of the contact springs active at the last force evaluation:

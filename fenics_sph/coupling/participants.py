@@ -25,21 +25,46 @@ _EDGES = {
 
 
 class ParticlePoints:
-    """All owned particles of a particle body as contact points (replicated on every
-    rank: ``distributed = False``)."""
+    """The owned particles of a particle body (or a :class:`RigidBody`) as contact points.
 
-    distributed = False
+    A replicated body (``body.distributed`` False or absent) holds all its particles on
+    every rank; a distributed one holds its owned particles in rows ``[:n_owned]``, with
+    global ids ``body.gid`` and a ``body.layout_version`` that changes when particles
+    migrate (inside ``update_state`` only). Everything is read from the body at each call,
+    so the rows may change between steps.
+    """
+
+    #: the contact handles particle bodies distributed over the ranks
+    supports_distributed = True
 
     def __init__(self, body):
         self.body = body
         self.dim = body.dim
-        self.n = body.n_owned
-        self.spacing = np.broadcast_to(np.asarray(body.spacing, dtype=float), (self.n,)).copy()
+
+    @property
+    def distributed(self) -> bool:
+        return bool(getattr(self.body, "distributed", False))
+
+    @property
+    def n(self) -> int:
+        return int(self.body.n_owned)
+
+    @property
+    def layout_version(self) -> int:
+        return int(getattr(self.body, "layout_version", 0))
+
+    def gid(self) -> np.ndarray:
+        """Global ids of the local points (the row index of a replicated body)."""
+        if self.distributed:
+            return np.asarray(self.body.gid[: self.n], dtype=np.int64)
+        return np.arange(self.n, dtype=np.int64)
 
     def arrays(self):
         b = self.body
         n = self.n
-        return (b.x[:n], b.v[:n], b.m[:n] / b.state.rho[:n], b.m[:n], self.spacing, b.h[:n])
+        sp = np.asarray(b.spacing, dtype=float)
+        sp = sp[:n] if sp.ndim else np.full(n, float(sp))
+        return (b.x[:n], b.v[:n], b.m[:n] / b.state.rho[:n], b.m[:n], sp, b.h[:n])
 
     def add_forces(self, f) -> None:
         self.body.force[: self.n] += f
@@ -47,10 +72,13 @@ class ParticlePoints:
 
 class FEVertexPoints:
     """The owned boundary vertices of an FE body as contact points (``distributed``: each
-    rank holds its own). Volume ``m_i / rho0`` from the lumped mass, spacing the mean
+    rank holds its own; a vertex shared with other ranks is a point only where its dof is
+    owned, so its contact force goes straight into the owned force entry and no reverse
+    scatter is needed). Volume ``m_i / rho0`` from the lumped mass, spacing the mean
     length of the edges at the vertex, smoothing length = spacing."""
 
     distributed = True
+    layout_version = 0
 
     def __init__(self, body):
         import dolfinx.mesh
@@ -86,6 +114,8 @@ class FEVertexPoints:
             raise ValueError(f"body {body.name!r}: an FE body in contact needs a boundary")
         self.nodes = nodes
         self.n = len(nodes)
+        self._gid = np.asarray(body.V.dofmap.index_map.local_to_global(
+            nodes.astype(np.int32)), dtype=np.int64)
         # spacing: mean length of the edges at each node (reference configuration)
         X = body._X0_nodes[:, : self.dim]
         edges = np.array(_EDGES[body.cell_type])
@@ -100,6 +130,10 @@ class FEVertexPoints:
         np.add.at(cnt, b, 1.0)
         self.spacing = tot[nodes] / cnt[nodes]
         self.h = self.spacing.copy()
+
+    def gid(self) -> np.ndarray:
+        """Global node indices of the local points."""
+        return self._gid
 
     def arrays(self):
         b = self.body
