@@ -336,3 +336,41 @@ def test_overlap_check_names_points_across_ranks(comm):
     with pytest.raises(ValueError, match="overlap at t = 0"):
         fs.Simulation([pa, pb], contact=fs.coupling.ContactPotential(K=1e9),
                       dt_max=1e-8).step()
+
+
+def test_fe_and_migrating_points_match_serial(comm):
+    """An FE block (distributed mesh) hit by distributed points that migrate every 5
+    steps: 300 steps give the serial velocities to 1e-10 and momentum to 1e-12."""
+
+    def run(c):
+        fe = _fe_square(c, 0.0, "fe")
+        xp = _lattice(0.04 + 0.4 * DP, 6, 3, 3) * [1.0, 1.0] + [0.0, 0.005]
+        pts = FreePoints(xp, np.tile([-30.0, 3.0], (len(xp), 1)), RHO * DP ** 2, DP,
+                         1.3 * DP, "pts", c, _checker, 5)
+        contact = fs.coupling.ContactPotential(K=0.05 * RHO * C0 ** 2)
+        sim = fs.Simulation([fe, pts], contact=contact)
+        sim.initialize()
+        p0 = _fe_momentum(fe) + pts.momentum()
+        scale = np.abs(pts.momentum()).sum()
+        worst, peak = 0.0, 0
+        for _ in range(300):
+            sim.step()
+            peak = max(peak, contact.active_pairs)
+            worst = max(worst, np.abs(_fe_momentum(fe) + pts.momentum() - p0).max() / scale)
+        return fe, pts, contact, worst, peak
+
+    fe, pts, contact, worst, peak = run(comm)
+    assert peak > 0 and worst < 1e-12, (peak, worst)
+    assert _fe_momentum(fe)[0] < 0.0 and pts.migrations > 0
+    if comm.size == 1:
+        return
+    fe1, pts1, c1, _, peak1 = run(MPI.COMM_SELF)
+    assert peak1 == peak
+    _, v = gather_nodal(fe, fe.v.x.array)
+    _, v1 = gather_nodal(fe1, fe1.v.x.array)
+    assert np.abs(v - v1).max() <= 1e-10 * np.abs(v1).max()
+    xs, vs = pts.gathered()
+    xs1, vs1 = pts1.gathered()
+    assert np.abs(xs - xs1).max() <= 1e-10 * np.abs(xs1).max()
+    assert np.abs(vs - vs1).max() <= 1e-10 * np.abs(vs1).max()
+    assert abs(contact.work - c1.work) <= 1e-10 * abs(c1.work) and c1.work != 0.0
