@@ -65,11 +65,11 @@ def _fe_block(comm, x0):
                                     name="fe")
 
 
-def _particle_block(dp, x0, v):
+def _particle_block(dp, x0, v, comm=None):
     mat = fs.materials.LinearElastic(E, 0.3, RHO)
     return fs.particles.ParticleBody.box([x0, 0.0, 0.0], [x0 + 0.06, 0.05, 0.05], dp,
                                          material=mat, h_factor=1.2, name="sph",
-                                         velocity=v)
+                                         velocity=v, comm=comm)
 
 
 def _fe_momentum(body):
@@ -80,6 +80,15 @@ def _fe_momentum(body):
     return body.comm.allreduce((m * v).sum(axis=0), op=MPI.SUM)
 
 
+def _all_rows(body, a):
+    """All particles' rows of ``a`` in global-id order, on every rank (a distributed body
+    holds its own rows only)."""
+    if not getattr(body, "distributed", False):
+        return a.copy()
+    g = np.concatenate(body.comm.allgather(body.gid[: body.n_owned]))
+    return np.concatenate(body.comm.allgather(a[: body.n_owned]))[np.argsort(g)]
+
+
 @pytest.mark.mpi
 def test_fe_vertices_as_particles_momentum_and_ranks(comm):
     """An FE block hit by a particle block: linear momentum to round-off, on any number of
@@ -87,7 +96,7 @@ def test_fe_vertices_as_particles_momentum_and_ranks(comm):
     def run(c):
         fe = _fe_block(c, 0.0)
         dp = 0.01
-        sph = _particle_block(dp, 0.1 + dp, (-100.0, 0.0, 0.0))
+        sph = _particle_block(dp, 0.1 + dp, (-100.0, 0.0, 0.0), comm=c)
         contact = fs.coupling.ContactPotential(K=0.01 * RHO * C0 ** 2)
         sim = fs.Simulation([fe, sph], contact=contact)
         sim.initialize()
@@ -98,10 +107,15 @@ def test_fe_vertices_as_particles_momentum_and_ranks(comm):
             sim.step()
             peak = max(peak, contact.active_pairs)
             worst = max(worst, np.abs(_fe_momentum(fe) + sph.momentum() - p0).max() / scale)
-        return worst, peak, sph.v.copy(), _fe_momentum(fe)
+        return worst, peak, _all_rows(sph, sph.v), _fe_momentum(fe)
 
     worst, peak, v_sph, p_fe = run(comm)
     assert peak > 0 and worst < 1e-12, (peak, worst)
+    if comm.size > 1 and hasattr(fs.particles.ParticleBody, "keep_replicated"):
+        sph = _particle_block(0.01, 0.11, (-100.0, 0.0, 0.0), comm=comm)
+        fs.Simulation([_fe_block(comm, 0.0), sph],
+                      contact=fs.coupling.ContactPotential(K=1e9)).initialize()
+        assert sph.distributed  # the particles in contact are split over the ranks
     assert p_fe[0] < 0.0  # the FE block was pushed
     if comm.size > 1:
         _, _, v_serial, p_serial = run(MPI.COMM_SELF)

@@ -374,3 +374,15 @@ def test_fe_and_migrating_points_match_serial(comm):
     assert np.abs(xs - xs1).max() <= 1e-10 * np.abs(xs1).max()
     assert np.abs(vs - vs1).max() <= 1e-10 * np.abs(vs1).max()
     assert abs(contact.work - c1.work) <= 1e-10 * abs(c1.work) and c1.work != 0.0
+
+
+def test_distributed_body_on_another_communicator_is_refused(comm):
+    if comm.size == 1:
+        pytest.skip("needs two communicators of different sizes")
+    fe = _fe_square(MPI.COMM_SELF, 0.0, "fe")
+    xp = _lattice(0.06, 4, 3, 3)
+    pts = FreePoints(xp, 0 * xp, 1.0, DP, 1.3 * DP, "pts", comm, _checker, 5)
+    with pytest.raises(ValueError, match="body 'pts': its points are distributed over "
+                                         "another communicator"):
+        fs.Simulation([fe, pts], contact=fs.coupling.ContactPotential(K=1e9),
+                      dt_max=1e-8).step()

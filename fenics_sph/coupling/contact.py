@@ -127,6 +127,13 @@ class ContactPotential:
             raise ValueError(f"bodies in contact have different dimensions {sorted(dims)}")
         self.comm = bodies[0].comm
         comm = self.comm
+        for nm, p in self._points.items():
+            same = MPI.Comm.Compare(comm, p.body.comm) in (MPI.IDENT, MPI.CONGRUENT)
+            if p.distributed and not same:
+                raise ValueError(f"body {nm!r}: its points are distributed over another "
+                                 f"communicator ({p.body.comm.size} ranks) than the contact's "
+                                 f"(that of body {bodies[0].name!r}, {comm.size} ranks); give "
+                                 "the bodies in contact the same comm")
         # query side of each pair: a distributed body where only one is; otherwise the
         # body with more points, so that the smaller one is sent to the ranks around it
         counts = {nm: (comm.allreduce(p.n, op=MPI.SUM) if p.distributed and comm.size > 1
