@@ -386,3 +386,79 @@ def test_distributed_body_on_another_communicator_is_refused(comm):
                                          "another communicator"):
         fs.Simulation([fe, pts], contact=fs.coupling.ContactPotential(K=1e9),
                       dt_max=1e-8).step()
+
+
+# -- SPH bodies distributed by the particle body itself ------------------------------------
+def _sph_block(comm, x0, nx, v, name, seed):
+    mat = fs.materials.LinearElastic(E, 0.3, RHO)
+    x = _lattice(x0, nx, 6, seed)
+    return fs.particles.ParticleBody(x, np.tile(v, (len(x), 1)), volumes=DP ** 2,
+                                     h=1.3 * DP, spacing=DP, material=mat, name=name,
+                                     comm=comm, alpha=0.5, beta=0.0)
+
+
+def _run_coupled(c, kind, steps):
+    if kind == "sph-sph":
+        a = _sph_block(c, 0.0, 10, [40.0, 2.0], "a", 1)
+        b = _sph_block(c, 0.1 + 0.2 * DP, 10, [-40.0, 0.0], "b", 2)
+    else:  # fe-sph
+        a = _fe_square(c, 0.0, "a")
+        a.initial_velocity([30.0, 0.0])
+        b = _sph_block(c, 0.04 + 0.2 * DP, 8, [-40.0, 1.0], "b", 2)
+    contact = fs.coupling.ContactPotential(K=0.05 * RHO * C0 ** 2)
+    sim = fs.Simulation([a, b], contact=contact)
+    sim.initialize()
+
+    def momentum():
+        return sum(_fe_momentum(x) if hasattr(x, "V") else x.momentum() for x in (a, b))
+
+    p0 = momentum()
+    scale = sum(np.abs(_fe_momentum(x) if hasattr(x, "V") else x.momentum()).sum()
+                for x in (a, b))
+    worst, peak, halo = 0.0, 0, 0
+    for _ in range(steps):
+        sim.step()
+        peak = max(peak, contact.active_pairs)
+        halo = max(halo, sum(contact.halo_counts.values()))
+        worst = max(worst, np.abs(momentum() - p0).max() / scale)
+    return sim, a, b, contact, worst, peak, c.allreduce(halo, op=MPI.SUM)
+
+
+def _particle_rows(body):
+    g = np.concatenate(body.comm.allgather(body.gid[: body.n_owned]))
+    o = np.argsort(g)
+    return tuple(np.concatenate(body.comm.allgather(arr[: body.n_owned]))[o]
+                 for arr in (body.x, body.v))
+
+
+@pytest.mark.parametrize("kind", ["sph-sph", "fe-sph"])
+def test_distributed_sph_contact_matches_serial(comm, kind):
+    """Particle bodies distributed by ParticleBody itself (recursive bisection,
+    migration), in contact with each other or with an FE body: 300 steps give the serial
+    positions and velocities to 1e-10 and linear momentum to 1e-12 over all ranks; the
+    contact pairs reached points of other ranks (halo copies were used)."""
+    if not hasattr(fs.particles.ParticleBody, "keep_replicated"):
+        pytest.skip("particle bodies are not distributed yet")
+    steps = 300
+    sim, a, b, contact, worst, peak, halo = _run_coupled(comm, kind, steps)
+    assert peak > 0 and worst < 1e-12, (peak, worst)
+    if comm.size == 1:
+        return
+    assert b.distributed and (kind == "fe-sph" or a.distributed)
+    assert halo > 0, "no contact point came from another rank"
+    sim1, a1, b1, c1, _, peak1, _ = _run_coupled(MPI.COMM_SELF, kind, steps)
+    assert peak1 == peak
+    for body, ref in ((a, a1), (b, b1)):
+        if hasattr(body, "V"):
+            _, v = gather_nodal(body, body.v.x.array)
+            _, v1 = gather_nodal(ref, ref.v.x.array)
+            _, x = gather_nodal(body, body.u.x.array)
+            _, x1 = gather_nodal(ref, ref.u.x.array)
+        else:
+            x, v = _particle_rows(body)
+            x1, v1 = ref.x, ref.v
+        assert np.abs(x - x1).max() <= 1e-10 * np.abs(x1).max()
+        assert np.abs(v - v1).max() <= 1e-10 * np.abs(v1).max()
+    e, e1 = sim.energies(), sim1.energies()
+    assert abs(e["contact.work"] - e1["contact.work"]) <= 1e-10 * abs(e1["kinetic"])
+    assert abs(e["total"] - e1["total"]) <= 1e-10 * abs(e1["kinetic"])
