@@ -1037,88 +1037,168 @@ def critical_dt(h, c, v, a, n_owned, dim, courant):
 
 # ---------------------------------------------------------------------------------------
 # pair-once versions: every pair evaluated once and added to both particles. The owned rows
-# are split into ``nchunk`` contiguous chunks, one per thread; each chunk scatters into its
-# own buffer, and the buffers are summed afterwards (race-free, style.md principle 4).
+# are split into ``nchunk`` contiguous chunks of about equal pair work, one per thread; each
+# chunk scatters into its own buffer, and the buffers are summed afterwards (race-free,
+# style.md principle 4). A chunk only writes rows from its own first row on (``j > i``), so
+# each buffer is zeroed and reduced only from there. The loops are compiled once per
+# dimension (``dim`` is a literal inside ``_sr_rows``/``_mom_rows``), so the 2D loops carry
+# no third component.
 # ---------------------------------------------------------------------------------------
-@njit(cache=True, parallel=True)
-def strain_rate_pairs(x, v, m, rho, h, offsets, idx, n_owned, dim, kind, hrule, nchunk, L,
-                      drho, D, W):
-    r""":func:`strain_rate` (plain gradient) evaluating each pair once, and the split
-    ``D = (L + L^T)/2``, ``W = (L - L^T)/2`` (Eq. 2.152).
+@njit(cache=True, inline="always")
+def _fw_pair(kind, dim, r2, hij):
+    """``(dW/dr)/r`` (1/m^(dim+2)) of a pair at squared distance ``r2 > 0`` with pair
+    smoothing length ``hij``, with one division: ``dd = 1/(r h)`` gives ``1/h = r dd``,
+    ``q = r^2 dd`` and ``1/q = h^2 dd``. Continuous to 0 at ``q = 2``; the caller drops
+    pairs with ``r2 >= 4 hij^2``."""
+    r = np.sqrt(r2)
+    dd = 1.0 / (r * hij)
+    ih = r * dd
+    q = r2 * dd
+    ih2 = ih * ih
+    if kind == 0:
+        if dim == 1:
+            s = 2.0 / 3.0 * ih2 * ih
+        elif dim == 2:
+            s = 10.0 / (7.0 * np.pi) * ih2 * ih2
+        else:
+            s = 1.0 / np.pi * ih2 * ih2 * ih
+        t = 2.0 - q
+        inner = -3.0 + 2.25 * q
+        outer = -0.75 * t * t * (hij * hij * dd)
+        return s * (inner if q < 1.0 else outer)
+    t = 1.0 - 0.5 * q
+    if dim == 1:
+        return -15.0 / 8.0 * ih2 * ih * t * t
+    if dim == 2:
+        return -35.0 / (4.0 * np.pi) * ih2 * ih2 * t * t * t
+    return -105.0 / (16.0 * np.pi) * ih2 * ih2 * ih * t * t * t
 
-    For a pair of owned particles ``i < j`` the kernel gradient is computed once and both
-    rows are updated (:math:`\nabla_j W_{ji} = -\nabla_i W_{ij}`); a ghost neighbour only
-    updates the owned row. The same sums as the gather kernel up to round-off, half the
-    pair work. ``nchunk`` per-thread buffers of (n_owned, 10) doubles.
-    """
-    n = x.shape[0]
-    V = np.empty(n)
-    for j in prange(n):
-        V[j] = m[j] / rho[j]
-    buf = np.zeros((nchunk, n_owned, 10))
+
+@njit(cache=True)
+def pair_chunks(offsets, idx, n_owned, nchunk):
+    """Row bounds (nchunk + 1,) splitting the owned rows into ``nchunk`` contiguous chunks
+    of about equal numbers of pairs ``j > i`` (the work of the pair-once loops)."""
+    cum = np.empty(n_owned + 1, dtype=np.int64)
+    cum[0] = 0
+    for i in range(n_owned):
+        c = 0
+        for p in range(offsets[i], offsets[i + 1]):
+            if idx[p] > i:
+                c += 1
+        cum[i + 1] = cum[i] + c + 1     # + 1: the per-row work
+    bounds = np.empty(nchunk + 1, dtype=np.int64)
+    bounds[0] = 0
+    for t in range(1, nchunk):
+        bounds[t] = np.searchsorted(cum, cum[n_owned] * t // nchunk)
+    bounds[nchunk] = n_owned
+    for t in range(1, nchunk + 1):
+        bounds[t] = min(max(bounds[t], bounds[t - 1]), n_owned)
+    return bounds
+
+
+@njit(cache=True, inline="always")
+def _even_chunks(n_owned, nchunk):
+    bounds = np.empty(nchunk + 1, dtype=np.int64)
     size = (n_owned + nchunk - 1) // nchunk
-    for t in prange(nchunk):
-        B = buf[t]
-        for i in range(t * size, min((t + 1) * size, n_owned)):
-            xi0 = x[i, 0]
-            xi1 = _comp(x, i, 1, dim)
-            xi2 = _comp(x, i, 2, dim)
-            vi0 = v[i, 0]
-            vi1 = _comp(v, i, 1, dim)
-            vi2 = _comp(v, i, 2, dim)
-            hi = h[i]
-            Vi = V[i]
-            mi = m[i]
-            l00 = l01 = l02 = l10 = l11 = l12 = l20 = l21 = l22 = 0.0
-            dr = 0.0
-            for p in range(offsets[i], offsets[i + 1]):
-                j = idx[p]
-                if j <= i:
-                    continue
-                dx0 = xi0 - x[j, 0]
-                dx1 = xi1 - _comp(x, j, 1, dim)
-                dx2 = xi2 - _comp(x, j, 2, dim)
-                r2 = dx0 * dx0 + dx1 * dx1 + dx2 * dx2
-                hij = pair_h(hrule, hi, h[j])
-                if r2 == 0.0 or r2 >= 4.0 * hij * hij:
-                    continue
-                fw = kernel_fw(kind, dim, np.sqrt(r2), 1.0 / hij)
-                g0 = fw * dx0
+    for t in range(nchunk + 1):
+        bounds[t] = min(t * size, n_owned)
+    return bounds
+
+
+@njit(cache=True, inline="always")
+def _sr_rows(x, v, V, m, h, offsets, idx, lo, hi, n_owned, dim, kind, hrule, B):
+    """Strain-rate pair loop over the rows ``lo <= i < hi`` into ``B`` ((n_owned, dim^2 +
+    1): ``L[a, b]`` at ``a dim + b``, the continuity rate last). ``dim`` is a literal at
+    every call site, so the loop is specialised per dimension."""
+    nl = dim * dim
+    for i in range(lo, hi):
+        xi0 = x[i, 0]
+        xi1 = x[i, 1] if dim > 1 else 0.0
+        xi2 = x[i, 2] if dim > 2 else 0.0
+        vi0 = v[i, 0]
+        vi1 = v[i, 1] if dim > 1 else 0.0
+        vi2 = v[i, 2] if dim > 2 else 0.0
+        hi_ = h[i]
+        Vi = V[i]
+        mi = m[i]
+        l00 = l01 = l02 = l10 = l11 = l12 = l20 = l21 = l22 = 0.0
+        dr = 0.0
+        for p in range(offsets[i], offsets[i + 1]):
+            j = idx[p]
+            if j <= i:
+                continue
+            dx0 = xi0 - x[j, 0]
+            r2 = dx0 * dx0
+            dx1 = 0.0
+            dx2 = 0.0
+            if dim > 1:
+                dx1 = xi1 - x[j, 1]
+                r2 += dx1 * dx1
+            if dim > 2:
+                dx2 = xi2 - x[j, 2]
+                r2 += dx2 * dx2
+            hij = pair_h(hrule, hi_, h[j])
+            if r2 >= 4.0 * hij * hij or r2 == 0.0:
+                continue
+            fw = _fw_pair(kind, dim, r2, hij)
+            g0 = fw * dx0
+            dv0 = v[j, 0] - vi0
+            vg = dv0 * g0
+            t00 = dv0 * g0
+            g1 = g2 = dv1 = dv2 = 0.0
+            t01 = t10 = t11 = t02 = t12 = t20 = t21 = t22 = 0.0
+            if dim > 1:
                 g1 = fw * dx1
-                g2 = fw * dx2
-                dv0 = v[j, 0] - vi0
-                dv1 = _comp(v, j, 1, dim) - vi1
-                dv2 = _comp(v, j, 2, dim) - vi2
-                vg = dv0 * g0 + dv1 * g1 + dv2 * g2
-                t00 = dv0 * g0
+                dv1 = v[j, 1] - vi1
+                vg += dv1 * g1
                 t01 = dv0 * g1
                 t10 = dv1 * g0
                 t11 = dv1 * g1
-                Vj = V[j]
-                l00 += Vj * t00
+            if dim > 2:
+                g2 = fw * dx2
+                dv2 = v[j, 2] - vi2
+                vg += dv2 * g2
+                t02 = dv0 * g2
+                t12 = dv1 * g2
+                t20 = dv2 * g0
+                t21 = dv2 * g1
+                t22 = dv2 * g2
+            Vj = V[j]
+            l00 += Vj * t00
+            dr -= m[j] * vg
+            if dim > 1:
                 l01 += Vj * t01
                 l10 += Vj * t10
                 l11 += Vj * t11
-                dr -= m[j] * vg
-                if dim > 2:
-                    l02 += Vj * dv0 * g2
-                    l12 += Vj * dv1 * g2
-                    l20 += Vj * dv2 * g0
-                    l21 += Vj * dv2 * g1
-                    l22 += Vj * dv2 * g2
-                if j < n_owned:
-                    B[j, 0] += Vi * t00
+            if dim > 2:
+                l02 += Vj * t02
+                l12 += Vj * t12
+                l20 += Vj * t20
+                l21 += Vj * t21
+                l22 += Vj * t22
+            if j < n_owned:
+                B[j, 0] += Vi * t00
+                B[j, nl] -= mi * vg
+                if dim == 2:
                     B[j, 1] += Vi * t01
+                    B[j, 2] += Vi * t10
+                    B[j, 3] += Vi * t11
+                if dim == 3:
+                    B[j, 1] += Vi * t01
+                    B[j, 2] += Vi * t02
                     B[j, 3] += Vi * t10
                     B[j, 4] += Vi * t11
-                    B[j, 9] -= mi * vg
-                    if dim > 2:
-                        B[j, 2] += Vi * dv0 * g2
-                        B[j, 5] += Vi * dv1 * g2
-                        B[j, 6] += Vi * dv2 * g0
-                        B[j, 7] += Vi * dv2 * g1
-                        B[j, 8] += Vi * dv2 * g2
-            B[i, 0] += l00
+                    B[j, 5] += Vi * t12
+                    B[j, 6] += Vi * t20
+                    B[j, 7] += Vi * t21
+                    B[j, 8] += Vi * t22
+        B[i, 0] += l00
+        B[i, nl] += dr
+        if dim == 2:
+            B[i, 1] += l01
+            B[i, 2] += l10
+            B[i, 3] += l11
+        if dim == 3:
             B[i, 1] += l01
             B[i, 2] += l02
             B[i, 3] += l10
@@ -1127,123 +1207,256 @@ def strain_rate_pairs(x, v, m, rho, h, offsets, idx, n_owned, dim, kind, hrule, 
             B[i, 6] += l20
             B[i, 7] += l21
             B[i, 8] += l22
-            B[i, 9] += dr
-    for i in prange(n_owned):
-        acc = np.zeros(10)
-        for t in range(nchunk):
-            for k in range(10):
-                acc[k] += buf[t, i, k]
-        for a in range(3):
-            for b in range(3):
-                L[i, a, b] = acc[3 * a + b]
-        for a in range(3):
-            for b in range(3):
-                D[i, a, b] = 0.5 * (acc[3 * a + b] + acc[3 * b + a])
-                W[i, a, b] = 0.5 * (acc[3 * a + b] - acc[3 * b + a])
-        drho[i] = acc[9]
 
 
 @njit(cache=True, parallel=True)
-def momentum_pairs(x, v, m, rho, h, c, stress, offsets, idx, n_owned, dim, kind, hrule,
-                   alpha, beta, nchunk, force, dedt):
-    r""":func:`momentum` (plain gradient) evaluating each pair once: the pair force is
-    added to ``i`` and subtracted from ``j`` (momentum conserved exactly per pair).
-    ``nchunk`` per-thread buffers of (n_owned, 4) doubles."""
+def strain_rate_pairs(x, v, m, rho, h, offsets, idx, n_owned, dim, kind, hrule, nchunk, L,
+                      drho, D, W, bounds=None):
+    r""":func:`strain_rate` (plain gradient) evaluating each pair once, and the split
+    ``D = (L + L^T)/2``, ``W = (L - L^T)/2`` (Eq. 2.152).
+
+    For a pair of owned particles ``i < j`` the kernel gradient is computed once and both
+    rows are updated (:math:`\nabla_j W_{ji} = -\nabla_i W_{ij}`); a ghost neighbour only
+    updates the owned row. The same sums as the gather kernel up to round-off, half the
+    pair work. Only the entries ``j > i`` of the list are used, so a half list (see
+    :func:`half_list`) gives the same result with half the index traffic. ``nchunk``
+    per-thread buffers of (n_owned, dim^2 + 1) doubles; ``bounds`` (nchunk + 1,) are the
+    chunks' row bounds (default :func:`pair_chunks`).
+    """
     n = x.shape[0]
-    A = np.empty((n, 6))
+    V = np.empty(n)
     for j in prange(n):
-        rj2 = 1.0 / (rho[j] * rho[j])
-        for k in range(6):
-            A[j, k] = stress[j, k] * rj2
-    buf = np.zeros((nchunk, n_owned, 4))
-    size = (n_owned + nchunk - 1) // nchunk
+        V[j] = m[j] / rho[j]
+    if bounds is None:
+        bnd = pair_chunks(offsets, idx, n_owned, nchunk)
+    else:
+        bnd = bounds
+    nb = dim * dim + 1
+    buf = np.empty((nchunk, n_owned, nb))
     for t in prange(nchunk):
         B = buf[t]
-        for i in range(t * size, min((t + 1) * size, n_owned)):
-            xi0 = x[i, 0]
-            xi1 = _comp(x, i, 1, dim)
-            xi2 = _comp(x, i, 2, dim)
-            vi0 = v[i, 0]
-            vi1 = _comp(v, i, 1, dim)
-            vi2 = _comp(v, i, 2, dim)
-            sxx = A[i, 0]
-            syy = A[i, 1]
-            szz = A[i, 2]
-            sxy = A[i, 3]
-            syz = A[i, 4]
-            szx = A[i, 5]
-            hi = h[i]
-            ci = c[i]
-            rhoi = rho[i]
-            mi = m[i]
-            f0 = 0.0
-            f1 = 0.0
-            f2 = 0.0
-            de = 0.0
-            for p in range(offsets[i], offsets[i + 1]):
-                j = idx[p]
-                if j <= i:
-                    continue
-                dx0 = xi0 - x[j, 0]
-                dx1 = xi1 - _comp(x, j, 1, dim)
-                dx2 = xi2 - _comp(x, j, 2, dim)
-                r2 = dx0 * dx0 + dx1 * dx1 + dx2 * dx2
-                hij = pair_h(hrule, hi, h[j])
-                if r2 == 0.0 or r2 >= 4.0 * hij * hij:
-                    continue
-                fw = kernel_fw(kind, dim, np.sqrt(r2), 1.0 / hij)
-                g0 = fw * dx0
+        for i in range(bnd[t], n_owned):
+            for k in range(nb):
+                B[i, k] = 0.0
+        if dim == 1:
+            _sr_rows(x, v, V, m, h, offsets, idx, bnd[t], bnd[t + 1], n_owned, 1, kind,
+                     hrule, B)
+        elif dim == 2:
+            _sr_rows(x, v, V, m, h, offsets, idx, bnd[t], bnd[t + 1], n_owned, 2, kind,
+                     hrule, B)
+        else:
+            _sr_rows(x, v, V, m, h, offsets, idx, bnd[t], bnd[t + 1], n_owned, 3, kind,
+                     hrule, B)
+    for i in prange(n_owned):
+        acc = np.zeros(10)
+        for t in range(nchunk):
+            if bnd[t] > i:
+                break
+            for k in range(nb):
+                acc[k] += buf[t, i, k]
+        for a in range(3):
+            for b in range(3):
+                lab = acc[a * dim + b] if (a < dim and b < dim) else 0.0
+                lba = acc[b * dim + a] if (a < dim and b < dim) else 0.0
+                L[i, a, b] = lab
+                D[i, a, b] = 0.5 * (lab + lba)
+                W[i, a, b] = 0.5 * (lab - lba)
+        drho[i] = acc[nb - 1]
+
+
+@njit(cache=True, inline="always")
+def _mom_rows(x, v, m, rho, h, c, A, offsets, idx, lo, hi, n_owned, dim, kind, hrule,
+              alpha, beta, B):
+    """Momentum pair loop over the rows ``lo <= i < hi`` into ``B`` ((n_owned, dim + 1):
+    the force, then the viscous heating). ``A`` holds ``sigma/rho^2`` compactly: 1D (xx),
+    2D (xx, yy, xy), 3D Voigt. ``dim`` is a literal at every call site."""
+    for i in range(lo, hi):
+        xi0 = x[i, 0]
+        xi1 = x[i, 1] if dim > 1 else 0.0
+        xi2 = x[i, 2] if dim > 2 else 0.0
+        vi0 = v[i, 0]
+        vi1 = v[i, 1] if dim > 1 else 0.0
+        vi2 = v[i, 2] if dim > 2 else 0.0
+        sxx = A[i, 0]
+        syy = A[i, 1] if dim > 1 else 0.0
+        sxy = A[i, 2] if dim == 2 else (A[i, 3] if dim == 3 else 0.0)
+        szz = A[i, 2] if dim == 3 else 0.0
+        syz = A[i, 4] if dim == 3 else 0.0
+        szx = A[i, 5] if dim == 3 else 0.0
+        hi_ = h[i]
+        ci = c[i]
+        rhoi = rho[i]
+        mi = m[i]
+        f0 = 0.0
+        f1 = 0.0
+        f2 = 0.0
+        de = 0.0
+        for p in range(offsets[i], offsets[i + 1]):
+            j = idx[p]
+            if j <= i:
+                continue
+            dx0 = xi0 - x[j, 0]
+            r2 = dx0 * dx0
+            dx1 = 0.0
+            dx2 = 0.0
+            if dim > 1:
+                dx1 = xi1 - x[j, 1]
+                r2 += dx1 * dx1
+            if dim > 2:
+                dx2 = xi2 - x[j, 2]
+                r2 += dx2 * dx2
+            hij = pair_h(hrule, hi_, h[j])
+            if r2 >= 4.0 * hij * hij or r2 == 0.0:
+                continue
+            fw = _fw_pair(kind, dim, r2, hij)
+            dv0 = vi0 - v[j, 0]
+            vx = dv0 * dx0
+            dv1 = dv2 = g1 = g2 = p1 = p2 = 0.0
+            if dim > 1:
+                dv1 = vi1 - v[j, 1]
+                vx += dv1 * dx1
+            if dim > 2:
+                dv2 = vi2 - v[j, 2]
+                vx += dv2 * dx2
+            pi = 0.0
+            if vx < 0.0:
+                mu = hij * vx / (r2 + 0.01 * hij * hij)
+                pi = ((-alpha * 0.5 * (ci + c[j]) * mu + beta * mu * mu)
+                      / (0.5 * (rhoi + rho[j])))
+            g0 = fw * dx0
+            mm = mi * m[j]
+            axx = sxx + A[j, 0] - pi
+            if dim == 1:
+                p0 = mm * (axx * g0)
+                hv = 0.5 * pi * (dv0 * g0)
+            elif dim == 2:
+                g1 = fw * dx1
+                ayy = syy + A[j, 1] - pi
+                axy = sxy + A[j, 2]
+                p0 = mm * (axx * g0 + axy * g1)
+                p1 = mm * (axy * g0 + ayy * g1)
+                hv = 0.5 * pi * (dv0 * g0 + dv1 * g1)
+            else:
                 g1 = fw * dx1
                 g2 = fw * dx2
-                dv0 = vi0 - v[j, 0]
-                dv1 = vi1 - _comp(v, j, 1, dim)
-                dv2 = vi2 - _comp(v, j, 2, dim)
-                vx = dv0 * dx0 + dv1 * dx1 + dv2 * dx2
-                pi = 0.0
-                if vx < 0.0:
-                    mu = hij * vx / (r2 + 0.01 * hij * hij)
-                    pi = ((-alpha * 0.5 * (ci + c[j]) * mu + beta * mu * mu)
-                          / (0.5 * (rhoi + rho[j])))
-                axx = sxx + A[j, 0] - pi
                 ayy = syy + A[j, 1] - pi
                 azz = szz + A[j, 2] - pi
                 axy = sxy + A[j, 3]
                 ayz = syz + A[j, 4]
                 azx = szx + A[j, 5]
-                mm = mi * m[j]
                 p0 = mm * (axx * g0 + axy * g1 + azx * g2)
                 p1 = mm * (axy * g0 + ayy * g1 + ayz * g2)
                 p2 = mm * (azx * g0 + ayz * g1 + azz * g2)
                 hv = 0.5 * pi * (dv0 * g0 + dv1 * g1 + dv2 * g2)
-                f0 += p0
+            f0 += p0
+            de += m[j] * hv
+            if dim > 1:
                 f1 += p1
+            if dim > 2:
                 f2 += p2
-                de += m[j] * hv
-                if j < n_owned:
-                    B[j, 0] -= p0
+            if j < n_owned:
+                B[j, 0] -= p0
+                B[j, dim] += mi * hv
+                if dim > 1:
                     B[j, 1] -= p1
+                if dim > 2:
                     B[j, 2] -= p2
-                    B[j, 3] += mi * hv
-            B[i, 0] += f0
+        B[i, 0] += f0
+        B[i, dim] += de
+        if dim > 1:
             B[i, 1] += f1
+        if dim > 2:
             B[i, 2] += f2
-            B[i, 3] += de
+
+
+@njit(cache=True, parallel=True)
+def momentum_pairs(x, v, m, rho, h, c, stress, offsets, idx, n_owned, dim, kind, hrule,
+                   alpha, beta, nchunk, force, dedt, bounds=None):
+    r""":func:`momentum` (plain gradient) evaluating each pair once: the pair force is
+    added to ``i`` and subtracted from ``j`` (momentum conserved exactly per pair). Only
+    the entries ``j > i`` of the list are used (a half list is enough). ``nchunk``
+    per-thread buffers of (n_owned, dim + 1) doubles; ``bounds`` as in
+    :func:`strain_rate_pairs`."""
+    n = x.shape[0]
+    na = 1 if dim == 1 else (3 if dim == 2 else 6)
+    A = np.empty((n, na))
+    for j in prange(n):
+        rj2 = 1.0 / (rho[j] * rho[j])
+        if dim == 1:
+            A[j, 0] = stress[j, 0] * rj2
+        elif dim == 2:
+            A[j, 0] = stress[j, 0] * rj2
+            A[j, 1] = stress[j, 1] * rj2
+            A[j, 2] = stress[j, 3] * rj2
+        else:
+            for k in range(6):
+                A[j, k] = stress[j, k] * rj2
+    if bounds is None:
+        bnd = pair_chunks(offsets, idx, n_owned, nchunk)
+    else:
+        bnd = bounds
+    nb = dim + 1
+    buf = np.empty((nchunk, n_owned, nb))
+    for t in prange(nchunk):
+        B = buf[t]
+        for i in range(bnd[t], n_owned):
+            for k in range(nb):
+                B[i, k] = 0.0
+        if dim == 1:
+            _mom_rows(x, v, m, rho, h, c, A, offsets, idx, bnd[t], bnd[t + 1], n_owned, 1,
+                      kind, hrule, alpha, beta, B)
+        elif dim == 2:
+            _mom_rows(x, v, m, rho, h, c, A, offsets, idx, bnd[t], bnd[t + 1], n_owned, 2,
+                      kind, hrule, alpha, beta, B)
+        else:
+            _mom_rows(x, v, m, rho, h, c, A, offsets, idx, bnd[t], bnd[t + 1], n_owned, 3,
+                      kind, hrule, alpha, beta, B)
     for i in prange(n_owned):
         a0 = 0.0
         a1 = 0.0
         a2 = 0.0
         a3 = 0.0
         for t in range(nchunk):
+            if bnd[t] > i:
+                break
             a0 += buf[t, i, 0]
-            a1 += buf[t, i, 1]
-            a2 += buf[t, i, 2]
-            a3 += buf[t, i, 3]
+            a3 += buf[t, i, dim]
+            if dim > 1:
+                a1 += buf[t, i, 1]
+            if dim > 2:
+                a2 += buf[t, i, 2]
         force[i, 0] = a0
         if dim > 1:
             force[i, 1] = a1
         if dim > 2:
             force[i, 2] = a2
         dedt[i] = a3
+
+
+@njit(cache=True, parallel=True)
+def half_list(offsets, idx):
+    """The entries ``j > i`` of every row of a CSR list (query ``i`` = source ``i``): the
+    input of the pair-once loops, half the index traffic of the full list.
+
+    Returns ``(offsets, idx)`` of the half list (int64, int32)."""
+    nq = offsets.shape[0] - 1
+    cnt = np.zeros(nq + 1, dtype=np.int64)
+    for i in prange(nq):
+        c = 0
+        for p in range(offsets[i], offsets[i + 1]):
+            if idx[p] > i:
+                c += 1
+        cnt[i + 1] = c
+    for i in range(nq):
+        cnt[i + 1] += cnt[i]
+    out = np.empty(cnt[nq], dtype=np.int32)
+    for i in prange(nq):
+        q = cnt[i]
+        for p in range(offsets[i], offsets[i + 1]):
+            if idx[p] > i:
+                out[q] = idx[p]
+                q += 1
+    return cnt, out
 
 
 @njit(cache=True, parallel=True)
@@ -1278,3 +1491,125 @@ def ghost_stress(stress, src, A, dim, out):
                 r[a, b] = acc
         out[g, 0], out[g, 1], out[g, 2] = r[0, 0], r[1, 1], r[2, 2]
         out[g, 3], out[g, 4], out[g, 5] = r[0, 1], r[1, 2], r[0, 2]
+
+
+# ---------------------------------------------------------------------------------------
+# per-particle glue of a step: one pass each instead of several NumPy temporaries, serial
+# (memory-bound and short: a parallel region's fork/join costs more, and far more when the
+# cores are oversubscribed)
+# ---------------------------------------------------------------------------------------
+@njit(cache=True)
+def half_step_positions(x, v, dt, out):
+    """``out = x - dt/2 v`` (m): the positions at the half step."""
+    d = x.shape[1]
+    for i in range(x.shape[0]):
+        for k in range(d):
+            out[i, k] = x[i, k] - 0.5 * dt * v[i, k]
+
+
+@njit(cache=True)
+def verlet_valid(x, x_build, h, h_build, skin):
+    """True while a Verlet list built at ``x_build`` with ``2 h_ij (1 + skin)`` still holds
+    every pair within ``2 h_ij``: every particle moved less than ``skin/2`` of its build
+    ``h`` and no ``h`` grew by more than ``skin/2`` (see ``ParticleBody._ensure_neighbours``).
+    """
+    n = x.shape[0]
+    d = x.shape[1]
+    lim = (0.5 * skin) ** 2
+    bad = 0
+    for i in range(n):
+        r2 = 0.0
+        for k in range(d):
+            dx = x[i, k] - x_build[i, k]
+            r2 += dx * dx
+        hb = h_build[i]
+        if r2 > lim * hb * hb or h[i] > (1.0 + 0.5 * skin) * hb:
+            bad += 1
+    return bad == 0
+
+
+@njit(cache=True)
+def first_nonfinite(a):
+    """The first row of ``a`` (1D, or 2D by rows) with a non-finite entry, -1 if none."""
+    n = a.shape[0]
+    f = a.reshape(n, -1)
+    k = f.shape[1]
+    for i in range(n):
+        for c in range(k):
+            if not np.isfinite(f[i, c]):
+                return i
+    return -1
+
+
+@njit(cache=True)
+def first_nonpositive(a):
+    """The first index with ``a[i] <= 0`` (or NaN), -1 if none."""
+    for i in range(a.shape[0]):
+        if not a[i] > 0.0:
+            return i
+    return -1
+
+
+@njit(cache=True)
+def add_scaled(y, a, s, n):
+    """``y[:n] += s a[:n]`` (1D arrays)."""
+    for i in range(n):
+        y[i] += s * a[i]
+
+
+@njit(cache=True)
+def add_body_force(force, m, g, n):
+    """``force[i] += m_i g`` for the rows ``i < n`` (gravity), N."""
+    d = force.shape[1]
+    for i in range(n):
+        for k in range(d):
+            force[i, k] += m[i] * g[k]
+
+
+@njit(cache=True)
+def kick(force, m, a, v, dt, n):
+    """``a = f/m`` and ``v += dt a`` for the rows ``i < n`` (m/s^2, m/s)."""
+    d = force.shape[1]
+    for i in range(n):
+        for k in range(d):
+            ak = force[i, k] / m[i]
+            a[i, k] = ak
+            v[i, k] += dt * ak
+
+
+@njit(cache=True)
+def drift(x, vx, m, g, dt, n):
+    """``x += dt vx`` for the rows ``i < n``; returns the work of the body force ``g``
+    (m/s^2) over the move, ``sum_i m_i g . dx_i`` (J)."""
+    d = x.shape[1]
+    w = 0.0
+    for i in range(n):
+        wi = 0.0
+        for k in range(d):
+            dx = dt * vx[i, k]
+            x[i, k] += dx
+            wi += g[k] * dx
+        w += m[i] * wi
+    return w
+
+
+@njit(cache=True)
+def heat(e, dedt, m, dt, n):
+    """``e += dt dedt`` (J/kg) for the rows ``i < n``; returns ``dt sum_i m_i dedt_i`` (J)."""
+    w = 0.0
+    for i in range(n):
+        e[i] += dt * dedt[i]
+        w += m[i] * dedt[i]
+    return dt * w
+
+
+@njit(cache=True)
+def prescribe_rows(v, rows, val):
+    """``v[rows, c] = val[c]`` for every component ``c`` whose ``val[c]`` is not NaN
+    (a prescribed velocity, m/s; NaN leaves the component free)."""
+    d = v.shape[1]
+    for k in range(rows.shape[0]):
+        i = rows[k]
+        for c in range(d):
+            if not np.isnan(val[c]):
+                v[i, c] = val[c]

@@ -228,6 +228,7 @@ class ParticleBody:
         self._prescribed: list[tuple[np.ndarray, np.ndarray, float | None]] = []
         self._prescribed_specs: list[tuple[Callable, object, float | None]] = []
         self.nlist: NeighbourList | None = None
+        self._half = None               # (nlist, threads, half list, chunks): _pair_list
         self._x_build = None
         self._h_build = None
         self.external_work = 0.0
@@ -525,6 +526,16 @@ class ParticleBody:
         thread)."""
         return not self.corrected and self.pair_mode != "gather"
 
+    def _pair_list(self):
+        """The half list (``j > i``) of the current neighbour list and the row bounds of
+        one chunk of about equal pair work per Numba thread: the input of the pair-once
+        loops (built once per neighbour list)."""
+        nl, nt = self.nlist, numba.get_num_threads()
+        if self._half is None or self._half[0] is not nl or self._half[1] != nt:
+            ho, hi = K.half_list(nl.offsets, nl.indices)
+            self._half = (nl, nt, ho, hi, K.pair_chunks(ho, hi, self.n_owned, nt))
+        return self._half[2:]
+
     def _ensure_neighbours(self, x: np.ndarray) -> None:
         """Build the Verlet neighbour list at ``x`` unless the last one is still valid."""
         if self.formulation == "total_lagrangian":
@@ -535,11 +546,9 @@ class ParticleBody:
             # valid while every particle moved less than skin/2 of its h at the build and
             # no h grew by more than skin/2: then every pair within 2 h_ij now was within
             # 2 h_ij (1 + skin) at the build
-            disp2 = ((x - self._x_build) ** 2).sum(axis=1) / self._h_build ** 2
-            hgrow = float((self.h / self._h_build).max())
-            if disp2.max() <= (0.5 * self.skin) ** 2 and hgrow <= 1.0 + 0.5 * self.skin:
+            if K.verlet_valid(x, self._x_build, self.h, self._h_build, self.skin):
                 return
-        self._check_state_finite(x.sum(axis=1), "position")
+        self._check_state_finite(x, "position")
         t0 = time.perf_counter()
         self._x_build = x.copy()
         self._h_build = self.h.copy()
@@ -595,7 +604,10 @@ class ParticleBody:
                                           f"t = {self.t:.6e} s")
             self.state.rho[:] = self.rho0 / J
         else:
-            x_half = self.x - 0.5 * dt * self.v if dt > 0.0 else self.x
+            x_half = self.x
+            if dt > 0.0:
+                x_half = np.empty_like(self.x)
+                K.half_step_positions(self.x, self.v, dt, x_half)
             self._ensure_neighbours(x_half)
             nl = self.nlist
             xa, va, ma, ra, ha, _ = self._all(x_half)
@@ -604,14 +616,15 @@ class ParticleBody:
                                       self._kind, self._hrule, self.C)
             drho = np.empty(n)
             if self._pairs_once():
-                K.strain_rate_pairs(xa, va, ma, ra, ha, nl.offsets, nl.indices, n, d,
-                                    self._kind, self._hrule, numba.get_num_threads(), self.L,
-                                    drho, self.D, self.W)
+                ho, hi, bounds = self._pair_list()
+                K.strain_rate_pairs(xa, va, ma, ra, ha, ho, hi, n, d, self._kind,
+                                    self._hrule, bounds.size - 1, self.L, drho, self.D,
+                                    self.W, bounds)
             else:
                 K.strain_rate(xa, va, ma, ra, ha, nl.offsets, nl.indices, n, d, self._kind,
                               self._hrule, self.corrected, self.C, self.L, drho)
             if self.density_method == "continuity":
-                self.state.rho += dt * drho
+                K.add_scaled(self.state.rho, drho, dt, n)
             else:
                 self._ensure_neighbours(self.x)
                 nl = self.nlist
@@ -621,8 +634,8 @@ class ParticleBody:
                                     self._hrule, self.shepard, rho_new)
                 self.state.rho[:] = rho_new
             self._check_state_finite(self.state.rho, "density")
-            if np.any(self.state.rho <= 0.0):
-                i = int(np.flatnonzero(self.state.rho <= 0.0)[0])
+            i = int(K.first_nonpositive(self.state.rho))
+            if i >= 0:
                 raise SimulationError(f"body {self.name!r}: particle {i} has density "
                                           f"{self.state.rho[i]:.3e} <= 0 at step "
                                           f"{self.step}, t = {self.t:.6e} s")
@@ -635,7 +648,7 @@ class ParticleBody:
         if not split_done:
             K.split_velocity_gradient(self.L, n, self.D, self.W)
         self.c[:] = self.material.update(self.state, self.D, self.W, dt)
-        self._check_state_finite(self.state.stress.sum(axis=1), "stress")
+        self._check_state_finite(self.state.stress, "stress")
         # the neighbour search inside this call is counted apart
         self.timings["density"] += (time.perf_counter() - t0
                                     - (self.timings["neighbours"] - nb0))
@@ -666,16 +679,16 @@ class ParticleBody:
                                       self._kind, self._hrule, self.C)
                 Ca = self._all_C()
             if self._pairs_once():
-                K.momentum_pairs(xa, va, ma, ra, ha, ca, self._all_stress(), nl.offsets,
-                                 nl.indices, n, d, self._kind, self._hrule, self.alpha,
-                                 self.beta, numba.get_num_threads(), self.force,
-                                 self.dedt_visc)
+                ho, hi, bounds = self._pair_list()
+                K.momentum_pairs(xa, va, ma, ra, ha, ca, self._all_stress(), ho, hi, n, d,
+                                 self._kind, self._hrule, self.alpha, self.beta,
+                                 bounds.size - 1, self.force, self.dedt_visc, bounds)
             else:
                 K.momentum(xa, va, ma, ra, ha, ca, self._all_stress(), nl.offsets,
                            nl.indices, n, d, self._kind, self._hrule, self.alpha, self.beta,
                            self.corrected, Ca, self.force, self.dedt_visc)
         if np.any(self.gravity):
-            self.force += self.m[:, None] * self.gravity
+            K.add_body_force(self.force, self.m, self.gravity, n)
         if not self.active.all():
             self.force[~self.active] = 0.0
             self.dedt_visc[~self.active] = 0.0
@@ -691,8 +704,9 @@ class ParticleBody:
         """``a = f/m``, ``v^(n+1/2) = v^(n-1/2) + dt_n a``, prescribed velocities, XSPH and
         ``x^(n+1) = x^n + dt_next v^(n+1/2)`` (theory.md section 3, steps 5-8)."""
         t0 = time.perf_counter()
-        self.a[:] = self.force / self.m[:, None]
+        n = self.n_owned
         if self.damping > 0.0 and (self.damping_until is None or t < self.damping_until):
+            self.a[:] = self.force / self.m[:, None]
             # semi-implicit damping: v <- (v + dt a) / (1 + dt c_d)
             v_old = self.v.copy()
             self.v += dt_n * self.a
@@ -700,7 +714,7 @@ class ParticleBody:
             self.damping_work += float(np.sum(self.m[:, None] * (
                 0.5 * (v_old + self.v) * (v_old + dt_n * self.a - self.v))))
         else:
-            self.v += dt_n * self.a
+            K.kick(self.force, self.m, self.a, self.v, dt_n, n)
         self.t = float(t) + dt_next
         self._apply_prescribed(t + 0.5 * dt_next)
         if not self.active.all():
@@ -713,12 +727,8 @@ class ParticleBody:
             K.xsph(xa, va, ma, ra, ha, nl.offsets, nl.indices, self.n_owned, self.dim,
                    self._kind, self._hrule, self.xsph, dv)
             vx = self.v + dv
-        dx = dt_next * vx
-        self.x += dx
-        if np.any(self.gravity):
-            self.external_work += float(np.sum(self.m[:, None] * self.gravity * dx))
-        self.state.e += dt_n * self.dedt_visc
-        self.viscous_work += dt_n * float(np.dot(self.m, self.dedt_visc))
+        self.external_work += float(K.drift(self.x, vx, self.m, self.gravity, dt_next, n))
+        self.viscous_work += float(K.heat(self.state.e, self.dedt_visc, self.m, dt_n, n))
         self.step += 1
         self.timings["integration"] += time.perf_counter() - t0
 
@@ -735,9 +745,8 @@ class ParticleBody:
 
     def check_forces(self, step: int, t: float) -> None:
         """Raise SimulationError for a non-finite force or a particle outside the domain."""
-        ok = np.isfinite(self.force).all(axis=1)
-        if not ok.all():
-            i = int(np.flatnonzero(~ok)[0])
+        i = int(K.first_nonfinite(self.force))
+        if i >= 0:
             raise SimulationError(f"body {self.name!r}: particle {i} has a non-finite "
                                       f"force {self.force[i]} at step {step}, t = {t:.6e} s")
         if self.domain is not None:
@@ -753,9 +762,8 @@ class ParticleBody:
                       f"[{lo}, {hi}] at step {step}, t = {t:.6e} s")
 
     def _check_state_finite(self, a, what) -> None:
-        ok = np.isfinite(a)
-        if not ok.all():
-            i = int(np.flatnonzero(~ok)[0])
+        i = int(K.first_nonfinite(np.ascontiguousarray(a)))
+        if i >= 0:
             raise SimulationError(f"body {self.name!r}: particle {i} has a non-finite "
                                       f"{what} at step {self.step}, t = {self.t:.6e} s")
 
@@ -763,11 +771,9 @@ class ParticleBody:
         for idx, val, until in self._prescribed:
             if until is not None and t > until:
                 continue
-            free = np.isnan(val)
-            if free.all():
+            if np.isnan(val).all():
                 continue
-            cols = np.flatnonzero(~free)
-            self.v[np.ix_(idx, cols)] = val[cols]
+            K.prescribe_rows(self.v, idx, val)
 
     # ------------------------------------------------------------------------------------
     # convenience

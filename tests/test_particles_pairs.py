@@ -1,0 +1,156 @@
+"""The pair-once loops (each pair evaluated once, per-thread buffers) against the gather
+loops (each row sums all its neighbours), on disordered sets with variable h and ghost rows,
+and the per-particle glue kernels of a step."""
+
+import numpy as np
+import pytest
+
+import fenics_sph.materials as fm
+from fenics_sph.particles import ParticleBody
+from fenics_sph.particles import _kernels as K
+from fenics_sph.particles.kernels import neighbours
+from fenics_sph.simulation import Simulation
+
+
+def _set(dim, n_owned, n_ghost, seed):
+    """A jittered lattice with variable h; the last ``n_ghost`` rows act as ghosts."""
+    rng = np.random.default_rng(seed)
+    n = n_owned + n_ghost
+    side = int(np.ceil(n ** (1.0 / dim)))
+    grid = np.stack(np.meshgrid(*[np.arange(side)] * dim, indexing="ij"), -1).reshape(-1, dim)
+    x = (grid[:n] + 0.3 * rng.uniform(-1, 1, (n, dim))) * 0.1
+    x = x[rng.permutation(n)]                  # rows in no spatial order
+    h = 0.13 * rng.uniform(0.8, 1.3, n)
+    v = rng.normal(size=(n, dim))
+    m = rng.uniform(0.5, 2.0, n)
+    rho = rng.uniform(900.0, 1100.0, n)
+    c = rng.uniform(10.0, 20.0, n)
+    s = rng.normal(size=(n, 6)) * 1e5
+    if dim < 3:                                # the stress of a 1D/2D body
+        s[:, [4, 5]] = 0.0
+    if dim < 2:
+        s[:, 3] = 0.0
+    return x, v, m, rho, h, c, s
+
+
+def _rel(a, b):
+    """max |a - b| relative to max |b| (0 if both are zero, e.g. the 1D spin)."""
+    return np.abs(a - b).max() / max(np.abs(b).max(), 1e-300)
+
+
+@pytest.mark.parametrize("dim", [1, 2, 3])
+@pytest.mark.parametrize("kernel", [0, 1])
+@pytest.mark.parametrize("hrule", [0, 1])
+def test_pair_loops_equal_gather_loops(dim, kernel, hrule):
+    n_owned = {1: 300, 2: 400, 3: 500}[dim]
+    x, v, m, rho, h, c, s = _set(dim, n_owned, 60, 10 * dim + kernel + 2 * hrule)
+    nl = neighbours(x[:n_owned], h[:n_owned], x, h, support=2.2,
+                    h_rule=("mean", "max")[hrule], sort=False)
+    n = n_owned
+    C = np.tile(np.eye(3), (x.shape[0], 1, 1))
+    L0, r0 = np.zeros((n, 3, 3)), np.zeros(n)
+    K.strain_rate(x, v, m, rho, h, nl.offsets, nl.indices, n, dim, kernel, hrule, False, C,
+                  L0, r0)
+    D0, W0 = np.zeros((n, 3, 3)), np.zeros((n, 3, 3))
+    K.split_velocity_gradient(L0, n, D0, W0)
+    f0, e0 = np.zeros((n, dim)), np.zeros(n)
+    K.momentum(x, v, m, rho, h, c, s, nl.offsets, nl.indices, n, dim, kernel, hrule, 1.0,
+               2.0, False, C, f0, e0)
+    assert np.abs(f0).max() > 0 and np.abs(r0).max() > 0 and np.abs(e0).max() > 0
+    ho, hi = K.half_list(nl.offsets, nl.indices)
+    full = np.repeat(np.arange(n), np.diff(nl.offsets))
+    assert ho[-1] == np.count_nonzero(nl.indices > full)
+    for offsets, idx in ((nl.offsets, nl.indices), (ho, hi)):
+        for nchunk in (1, 3, 7):
+            bounds = K.pair_chunks(offsets, idx, n, nchunk)
+            assert bounds[0] == 0 and bounds[-1] == n and np.all(np.diff(bounds) >= 0)
+            L, r = np.full((n, 3, 3), np.nan), np.full(n, np.nan)
+            D, W = np.full((n, 3, 3), np.nan), np.full((n, 3, 3), np.nan)
+            K.strain_rate_pairs(x, v, m, rho, h, offsets, idx, n, dim, kernel, hrule, nchunk,
+                                L, r, D, W, bounds)
+            for a, b in ((L, L0), (D, D0), (W, W0), (r, r0)):
+                assert _rel(a, b) < 1e-11
+            f, e = np.full((n, dim), np.nan), np.full(n, np.nan)
+            K.momentum_pairs(x, v, m, rho, h, c, s, offsets, idx, n, dim, kernel, hrule, 1.0,
+                             2.0, nchunk, f, e, bounds)
+            assert _rel(f, f0) < 1e-11 and _rel(e, e0) < 1e-11
+    # default bounds (computed inside)
+    f = np.zeros((n, dim))
+    e = np.zeros(n)
+    K.momentum_pairs(x, v, m, rho, h, c, s, ho, hi, n, dim, kernel, hrule, 1.0, 2.0, 2, f, e)
+    assert _rel(f, f0) < 1e-11
+
+
+def test_pair_chunks_balance_the_pairs():
+    """Chunks hold about equal numbers of pairs j > i, also when the rows' work is uneven."""
+    x, *_ , h, _, _ = _set(2, 2000, 0, 3)
+    h[:500] *= 2.0                              # rows 0..499 have ~4x the neighbours
+    nl = neighbours(x, h, sort=False)
+    ho, hi = K.half_list(nl.offsets, nl.indices)
+    b = K.pair_chunks(ho, hi, 2000, 4)
+    work = np.diff(ho)[:2000] + 1
+    per = np.array([work[b[t]:b[t + 1]].sum() for t in range(4)])
+    assert per.max() < 1.1 * per.mean()
+
+
+def test_glue_kernels():
+    rng = np.random.default_rng(0)
+    x = rng.normal(size=(50, 2))
+    a = x.copy()
+    assert K.first_nonfinite(a) == -1
+    a[17, 1] = np.nan
+    a[30, 0] = np.inf
+    assert K.first_nonfinite(a) == 17
+    assert K.first_nonfinite(a[:, 0].copy()) == 30
+    r = np.ones(10)
+    assert K.first_nonpositive(r) == -1
+    r[4] = np.nan
+    r[6] = 0.0
+    assert K.first_nonpositive(r) == 4
+    h = np.full(50, 0.1)
+    y = x + 0.049 * 0.1 / np.sqrt(2.0)          # moved just under skin/2 = 0.05 of h
+    assert K.verlet_valid(y, x, h, h, 0.1)
+    y[3, 0] += 0.002
+    assert not K.verlet_valid(y, x, h, h, 0.1)
+    assert not K.verlet_valid(x, x, 1.06 * h, h, 0.1)
+    v = rng.normal(size=(50, 2))
+    f = rng.normal(size=(50, 2))
+    m = rng.uniform(1, 2, 50)
+    acc = np.zeros((50, 2))
+    v1 = v.copy()
+    K.kick(f, m, acc, v1, 0.3, 50)
+    assert np.array_equal(acc, f / m[:, None]) and np.array_equal(v1, v + 0.3 * (f / m[:, None]))
+    x1 = x.copy()
+    g = np.array([0.0, -9.81])
+    w = K.drift(x1, v, m, g, 0.01, 50)
+    assert np.array_equal(x1, x + 0.01 * v)
+    assert np.isclose(w, np.sum(m[:, None] * g * 0.01 * v), rtol=1e-13)
+    v2 = v.copy()
+    K.prescribe_rows(v2, np.array([2, 5]), np.array([np.nan, 1.5]))
+    assert np.array_equal(v2[[2, 5], 1], [1.5, 1.5]) and np.array_equal(v2[:, 0], v[:, 0])
+    assert np.array_equal(np.delete(v2, [2, 5], axis=0), np.delete(v, [2, 5], axis=0))
+
+
+def test_body_pair_mode_once_equals_gather():
+    """A 2D water block with a symmetry plane (ghost rows) and variable h: forces, D and
+    density after some steps agree between the pair-once and the gather loops."""
+    eos = fm.Murnaghan(1000.0, 1000.0 * 20.0 ** 2 / 7.0, 7.0)
+
+    def run(mode):
+        b = ParticleBody.box([0, 0], [0.3, 0.2], 0.01, material=fm.Fluid(1000.0, eos),
+                             gravity=[0.0, -9.81], variable_h=True, alpha=0.5, beta=1.0)
+        rng = np.random.default_rng(1)
+        b.v[:] = rng.normal(scale=0.5, size=b.v.shape)
+        b.symmetry_plane([0.0, 0.0], [0.0, 1.0])
+        b.pair_mode = mode
+        sim = Simulation([b])
+        for _ in range(15):
+            sim.step()
+        return b
+
+    a, g = run("once"), run("gather")
+    assert a.n_ghosts > 0
+    assert _rel(a.force, g.force) < 1e-11
+    assert _rel(a.D, g.D) < 1e-11
+    assert _rel(a.density, g.density) < 1e-13
+    assert _rel(a.x, g.x) < 1e-14
