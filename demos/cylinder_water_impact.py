@@ -345,6 +345,7 @@ results = {
     "wall_s": wall, "ranks": comm.size,
     "fe_wall_s": None if fe is None else comm.allreduce(sum(fe.timings.values()),
                                                           op=MPI.MAX),
+    "contact_wall_s": getattr(contact, "timings", {}).get("total"),
 }
 if comm.rank == 0:
     print(json.dumps(results, indent=1))
