@@ -200,17 +200,11 @@ def bin_sources(xs, dim, lo, cell, ncell):
 
 @njit(cache=True, parallel=True)
 def _search_pass(xq, hq, xs, hs, dim, hrule, radius, lo, cell, ncell, order, start,
-                 offsets, idx, fill):
+                 offsets, idx, fill, reach):
     """Count (``fill = False``) or write (``fill = True``) the neighbours of every query."""
     nq = xq.shape[0]
     for i in prange(nq):
-        q0, q1, q2 = _cell_of(xq[i], dim, lo, cell, ncell)
-        lo0 = max(q0 - 1, 0)
-        hi0 = min(q0 + 1, ncell[0] - 1)
-        lo1 = max(q1 - 1, 0)
-        hi1 = min(q1 + 1, ncell[1] - 1)
-        lo2 = max(q2 - 1, 0)
-        hi2 = min(q2 + 1, ncell[2] - 1)
+        lo0, hi0, lo1, hi1, lo2, hi2 = _block(xq[i], dim, lo, cell, ncell, reach)
         cnt = 0
         hi = hq[i]
         pos = offsets[i] if fill else 0
@@ -240,18 +234,19 @@ def _search_pass(xq, hq, xs, hs, dim, hrule, radius, lo, cell, ncell, order, sta
 
 
 @njit(cache=True, inline="always")
-def _block(xqi, dim, lo, cell, ncell):
-    """The cell-index ranges of the 3^dim block around the point ``xqi``."""
+def _block(xqi, dim, lo, cell, ncell, reach):
+    """The cell-index ranges of the (2 reach + 1)^dim block around the point ``xqi``
+    (unused dimensions have one cell)."""
     q0, q1, q2 = _cell_of(xqi, dim, lo, cell, ncell)
-    return (max(q0 - 1, 0), min(q0 + 1, ncell[0] - 1), max(q1 - 1, 0),
-            min(q1 + 1, ncell[1] - 1), max(q2 - 1, 0), min(q2 + 1, ncell[2] - 1))
+    return (max(q0 - reach, 0), min(q0 + reach, ncell[0] - 1), max(q1 - reach, 0),
+            min(q1 + reach, ncell[1] - 1), max(q2 - reach, 0), min(q2 + reach, ncell[2] - 1))
 
 
 @njit(cache=True, parallel=True)
-def _candidate_counts(xq, dim, lo, cell, ncell, start, cap):
+def _candidate_counts(xq, dim, lo, cell, ncell, start, cap, reach):
     """Upper bound of the neighbours of every query: the sources in its cell block."""
     for i in prange(xq.shape[0]):
-        lo0, hi0, lo1, hi1, lo2, hi2 = _block(xq[i], dim, lo, cell, ncell)
+        lo0, hi0, lo1, hi1, lo2, hi2 = _block(xq[i], dim, lo, cell, ncell, reach)
         cnt = 0
         for c2 in range(lo2, hi2 + 1):
             for c1 in range(lo1, hi1 + 1):
@@ -262,14 +257,14 @@ def _candidate_counts(xq, dim, lo, cell, ncell, start, cap):
 
 @njit(cache=True, parallel=True)
 def _search_buffered(xq, hq, xs_sorted, hs_sorted, order, dim, hrule, radius, lo, cell,
-                     ncell, start, capoff, buf, counts):
+                     ncell, start, capoff, buf, counts, reach):
     """One distance pass: the neighbours of query ``i`` into ``buf[capoff[i]:]``.
 
     The sources are read in cell order (``xs_sorted = xs[order]``), so the inner loop runs
     over contiguous memory; a row of cells in x is one contiguous range.
     """
     for i in prange(xq.shape[0]):
-        lo0, hi0, lo1, hi1, lo2, hi2 = _block(xq[i], dim, lo, cell, ncell)
+        lo0, hi0, lo1, hi1, lo2, hi2 = _block(xq[i], dim, lo, cell, ncell, reach)
         hi = hq[i]
         x0 = xq[i, 0]
         x1 = xq[i, 1] if dim > 1 else 0.0
@@ -312,12 +307,16 @@ def _sort_rows(offsets, idx):
 
 
 @njit(cache=True)
-def neighbour_search(xq, hq, xs, hs, dim, hrule, radius, max_cells_factor, sort_rows):
+def neighbour_search(xq, hq, xs, hs, dim, hrule, radius, max_cells_factor, sort_rows,
+                     reach=2):
     """All source points ``j`` with ``|xq_i - xs_j| < radius * h_ij``, for every query ``i``.
 
-    Cell linked list with cubic cells of side ``radius * max(h)`` (enlarged if the grid would
-    have more than ``max_cells_factor * n_sources + 64`` cells). O(N) work; the two
-    per-query passes run in parallel.
+    Cell linked list with cubic cells of side ``radius * max(h) / reach`` (enlarged if the
+    grid would have more than ``max_cells_factor * n_sources + 64`` cells); a query scans
+    the ``(2 reach + 1)^dim`` cells around its own. ``reach = 2`` (the default) scans
+    ``(5/6)^dim`` of the volume that ``reach = 1`` (3^dim cells of side ``radius max h``)
+    does: 30% fewer distance tests in 2D, 42% in 3D. O(N) work; the per-query passes run
+    in parallel.
 
     Returns:
         offsets (nq + 1,) int64 and idx (nnz,) int32: the CSR neighbour list (each row
@@ -342,7 +341,7 @@ def neighbour_search(xq, hq, xs, hs, dim, hrule, radius, max_cells_factor, sort_
         for d in range(dim):
             lo[d] = min(lo[d], xs[j, d])
             hi[d] = max(hi[d], xs[j, d])
-    cell = radius * hmax
+    cell = radius * hmax / reach
     ncell = np.ones(3, dtype=np.int64)
     limit = max_cells_factor * ns + 64
     while True:
@@ -358,7 +357,7 @@ def neighbour_search(xq, hq, xs, hs, dim, hrule, radius, max_cells_factor, sort_
     # one distance pass into a buffer bounded by the candidate counts, unless that buffer
     # would be large (dense 3D sets): then count and fill in two distance passes
     cap = np.zeros(nq + 1, dtype=np.int64)
-    _candidate_counts(xq, dim, lo, cell, ncell, start, cap)
+    _candidate_counts(xq, dim, lo, cell, ncell, start, cap, reach)
     for i in range(nq):
         cap[i + 1] += cap[i]
     if cap[nq] <= 64 * 1024 * 1024:
@@ -372,7 +371,7 @@ def neighbour_search(xq, hq, xs, hs, dim, hrule, radius, max_cells_factor, sort_
         buf = np.empty(cap[nq], dtype=np.int32)
         counts = np.empty(nq, dtype=np.int64)
         _search_buffered(xq, hq, xs_sorted, hs_sorted, order, dim, hrule, radius, lo, cell,
-                         ncell, start, cap, buf, counts)
+                         ncell, start, cap, buf, counts, reach)
         for i in range(nq):
             offsets[i + 1] = offsets[i] + counts[i]
         idx = np.empty(offsets[nq], dtype=np.int32)
@@ -382,12 +381,12 @@ def neighbour_search(xq, hq, xs, hs, dim, hrule, radius, max_cells_factor, sort_
         return offsets, idx
     dummy = np.zeros(0, dtype=np.int32)
     _search_pass(xq, hq, xs, hs, dim, hrule, radius, lo, cell, ncell, order, start,
-                 offsets, dummy, False)
+                 offsets, dummy, False, reach)
     for i in range(nq):
         offsets[i + 1] += offsets[i]
     idx = np.empty(offsets[nq], dtype=np.int32)
     _search_pass(xq, hq, xs, hs, dim, hrule, radius, lo, cell, ncell, order, start,
-                 offsets, idx, True)
+                 offsets, idx, True, reach)
     if sort_rows:
         _sort_rows(offsets, idx)
     return offsets, idx
@@ -1318,11 +1317,12 @@ def _mom_rows(x, v, m, rho, h, c, A, offsets, idx, lo, hi, n_owned, dim, kind, h
             if dim > 2:
                 dv2 = vi2 - v[j, 2]
                 vx += dv2 * dx2
-            pi = 0.0
-            if vx < 0.0:
-                mu = hij * vx / (r2 + 0.01 * hij * hij)
-                pi = ((-alpha * 0.5 * (ci + c[j]) * mu + beta * mu * mu)
-                      / (0.5 * (rhoi + rho[j])))
+            # Pi_ij = (-alpha c_ij mu + beta mu^2)/rho_ij with mu = h v.x/(r^2 + 0.01 h^2)
+            # when approaching: as (-alpha c_ij + beta rho_ij mu') mu', mu' = mu/rho_ij, with
+            # one division and no branch (mu' = 0 when receding)
+            rij = 0.5 * (rhoi + rho[j])
+            mu = hij * min(vx, 0.0) / ((r2 + 0.01 * hij * hij) * rij)
+            pi = (-alpha * 0.5 * (ci + c[j]) + beta * rij * mu) * mu
             g0 = fw * dx0
             mm = mi * m[j]
             axx = sxx + A[j, 0] - pi
