@@ -78,17 +78,20 @@ def measure(dx: float, steps: int, threads: int, warmup: int = 5, skin: float = 
         body.timings = timings
         builds0 = body.n_builds
         t0 = time.perf_counter()
+        c0 = time.process_time()
         for _ in range(steps):
             sim.step()
         wall_k = time.perf_counter() - t0
+        cpu_k = time.process_time() - c0
         if best is None or wall_k < best[0]:
-            best = (wall_k, timings, body.n_builds - builds0)
-    wall, body.timings, builds = best
+            best = (wall_k, timings, body.n_builds - builds0, cpu_k)
+    wall, body.timings, builds, cpu = best
     n = body.n_owned
     shares = {k: v / wall for k, v in body.timings.items()}
     shares["driver"] = 1.0 - sum(shares.values())
     return {"dx": dx, "n": n, "water": body.n_water, "threads": threads, "steps": steps,
             "time": wall, "updates_per_s": n * steps / wall, "shares": shares,
+            "cpu": cpu, "updates_per_cpu_s": n * steps / cpu,
             "builds": builds,
             "pairs_per_particle": float(np.diff(body.nlist.offsets).mean())}
 
@@ -113,15 +116,22 @@ def main() -> None:
     print("# numba threads available:", _numba.num_threads(), "(max",
           __import__("numba").config.NUMBA_NUM_THREADS, ")")
     measure(args.dx * 4, 3, 1, warmup=1)        # compile (cached afterwards)
+    print("# Mupd/s: particles x steps / wall time; Mupd/cpu-s: the same per CPU second of "
+          "this process (with 1 thread: the throughput of one core while the machine is "
+          "shared); x1thr: wall-time speed-up over the first thread count, same process")
     print(f"{'N':>8} {'water':>7} {'thr':>3} {'steps':>5} {'time/s':>7} {'Mupd/s':>7} "
+          f"{'Mupd/cpu-s':>10} {'x1thr':>5} "
           f"{'nbr':>5} {'dens':>5} {'force':>5} {'integ':>5} {'drv':>5} {'builds':>6}")
     for mult in args.sizes:
         dx = args.dx / np.sqrt(mult)
+        ref = None
         for thr in args.threads:
             r = measure(dx, args.steps, thr, skin=args.skin, repeat=args.repeat)
+            ref = ref or r["time"]
             s = r["shares"]
             print(f"{r['n']:8d} {r['water']:7d} {thr:3d} {r['steps']:5d} {r['time']:7.2f} "
-                  f"{r['updates_per_s'] / 1e6:7.3f} {s['neighbours']:5.2f} {s['density']:5.2f} "
+                  f"{r['updates_per_s'] / 1e6:7.3f} {r['updates_per_cpu_s'] / 1e6:10.3f} "
+                  f"{ref / r['time']:5.2f} {s['neighbours']:5.2f} {s['density']:5.2f} "
                   f"{s['forces']:5.2f} {s['integration']:5.2f} {s['driver']:5.2f} "
                   f"{r['builds']:6d}  load {os.getloadavg()[0]:.1f}", flush=True)
 

@@ -1043,7 +1043,7 @@ def critical_dt(h, c, v, a, n_owned, dim, courant):
 # dimension (``dim`` is a literal inside ``_sr_rows``/``_mom_rows``), so the 2D loops carry
 # no third component.
 # ---------------------------------------------------------------------------------------
-@njit(cache=True, inline="always")
+@njit(cache=True, inline="always", fastmath={"contract"})
 def _fw_pair(kind, dim, r2, hij):
     """``(dW/dr)/r`` (1/m^(dim+2)) of a pair at squared distance ``r2 > 0`` with pair
     smoothing length ``hij``, with one division: ``dd = 1/(r h)`` gives ``1/h = r dd``,
@@ -1104,67 +1104,68 @@ def _even_chunks(n_owned, nchunk):
     return bounds
 
 
-@njit(cache=True, inline="always")
-def _sr_rows(x, v, V, m, h, offsets, idx, lo, hi, n_owned, dim, kind, hrule, B):
+@njit(cache=True, inline="always", fastmath={"contract"})
+def _sr_rows(P, offsets, idx, lo, hi, n_owned, dim, kind, hrule, B):
     """Strain-rate pair loop over the rows ``lo <= i < hi`` into ``B`` ((n_owned, dim^2 +
-    1): ``L[a, b]`` at ``a dim + b``, the continuity rate last). ``dim`` is a literal at
-    every call site, so the loop is specialised per dimension."""
+    1): ``L[a, b]`` at ``a dim + b``, the continuity rate last). ``P`` packs every row's
+    ``x, v, h, V = m/rho, m`` (one cache line per neighbour instead of five arrays).
+    ``dim`` is a literal at every call site, so the loop is specialised per dimension."""
     nl = dim * dim
     for i in range(lo, hi):
-        xi0 = x[i, 0]
-        xi1 = x[i, 1] if dim > 1 else 0.0
-        xi2 = x[i, 2] if dim > 2 else 0.0
-        vi0 = v[i, 0]
-        vi1 = v[i, 1] if dim > 1 else 0.0
-        vi2 = v[i, 2] if dim > 2 else 0.0
-        hi_ = h[i]
-        Vi = V[i]
-        mi = m[i]
+        xi0 = P[i, 0]
+        xi1 = P[i, 1] if dim > 1 else 0.0
+        xi2 = P[i, 2] if dim > 2 else 0.0
+        vi0 = P[i, dim]
+        vi1 = P[i, dim + 1] if dim > 1 else 0.0
+        vi2 = P[i, dim + 2] if dim > 2 else 0.0
+        hi_ = P[i, 2 * dim]
+        Vi = P[i, 2 * dim + 1]
+        mi = P[i, 2 * dim + 2]
         l00 = l01 = l02 = l10 = l11 = l12 = l20 = l21 = l22 = 0.0
         dr = 0.0
         for p in range(offsets[i], offsets[i + 1]):
             j = idx[p]
             if j <= i:
                 continue
-            dx0 = xi0 - x[j, 0]
+            dx0 = xi0 - P[j, 0]
             r2 = dx0 * dx0
             dx1 = 0.0
             dx2 = 0.0
             if dim > 1:
-                dx1 = xi1 - x[j, 1]
+                dx1 = xi1 - P[j, 1]
                 r2 += dx1 * dx1
             if dim > 2:
-                dx2 = xi2 - x[j, 2]
+                dx2 = xi2 - P[j, 2]
                 r2 += dx2 * dx2
-            hij = pair_h(hrule, hi_, h[j])
+            hij = pair_h(hrule, hi_, P[j, 2 * dim])
             if r2 >= 4.0 * hij * hij or r2 == 0.0:
                 continue
             fw = _fw_pair(kind, dim, r2, hij)
             g0 = fw * dx0
-            dv0 = v[j, 0] - vi0
+            dv0 = P[j, dim] - vi0
             vg = dv0 * g0
             t00 = dv0 * g0
             g1 = g2 = dv1 = dv2 = 0.0
             t01 = t10 = t11 = t02 = t12 = t20 = t21 = t22 = 0.0
             if dim > 1:
                 g1 = fw * dx1
-                dv1 = v[j, 1] - vi1
+                dv1 = P[j, dim + 1] - vi1
                 vg += dv1 * g1
                 t01 = dv0 * g1
                 t10 = dv1 * g0
                 t11 = dv1 * g1
             if dim > 2:
                 g2 = fw * dx2
-                dv2 = v[j, 2] - vi2
+                dv2 = P[j, dim + 2] - vi2
                 vg += dv2 * g2
                 t02 = dv0 * g2
                 t12 = dv1 * g2
                 t20 = dv2 * g0
                 t21 = dv2 * g1
                 t22 = dv2 * g2
-            Vj = V[j]
+            Vj = P[j, 2 * dim + 1]
             l00 += Vj * t00
-            dr -= m[j] * vg
+            dr -= P[j, 2 * dim + 2] * vg
             if dim > 1:
                 l01 += Vj * t01
                 l10 += Vj * t10
@@ -1208,7 +1209,7 @@ def _sr_rows(x, v, V, m, h, offsets, idx, lo, hi, n_owned, dim, kind, hrule, B):
             B[i, 8] += l22
 
 
-@njit(cache=True, parallel=True)
+@njit(cache=True, parallel=True, fastmath={"contract"})
 def strain_rate_pairs(x, v, m, rho, h, offsets, idx, n_owned, dim, kind, hrule, nchunk, L,
                       drho, D, W, bounds=None):
     r""":func:`strain_rate` (plain gradient) evaluating each pair once, and the split
@@ -1223,9 +1224,14 @@ def strain_rate_pairs(x, v, m, rho, h, offsets, idx, n_owned, dim, kind, hrule, 
     chunks' row bounds (default :func:`pair_chunks`).
     """
     n = x.shape[0]
-    V = np.empty(n)
+    P = np.empty((n, 2 * dim + 3))
     for j in prange(n):
-        V[j] = m[j] / rho[j]
+        for k in range(dim):
+            P[j, k] = x[j, k]
+            P[j, dim + k] = v[j, k]
+        P[j, 2 * dim] = h[j]
+        P[j, 2 * dim + 1] = m[j] / rho[j]
+        P[j, 2 * dim + 2] = m[j]
     if bounds is None:
         bnd = pair_chunks(offsets, idx, n_owned, nchunk)
     else:
@@ -1238,14 +1244,11 @@ def strain_rate_pairs(x, v, m, rho, h, offsets, idx, n_owned, dim, kind, hrule, 
             for k in range(nb):
                 B[i, k] = 0.0
         if dim == 1:
-            _sr_rows(x, v, V, m, h, offsets, idx, bnd[t], bnd[t + 1], n_owned, 1, kind,
-                     hrule, B)
+            _sr_rows(P, offsets, idx, bnd[t], bnd[t + 1], n_owned, 1, kind, hrule, B)
         elif dim == 2:
-            _sr_rows(x, v, V, m, h, offsets, idx, bnd[t], bnd[t + 1], n_owned, 2, kind,
-                     hrule, B)
+            _sr_rows(P, offsets, idx, bnd[t], bnd[t + 1], n_owned, 2, kind, hrule, B)
         else:
-            _sr_rows(x, v, V, m, h, offsets, idx, bnd[t], bnd[t + 1], n_owned, 3, kind,
-                     hrule, B)
+            _sr_rows(P, offsets, idx, bnd[t], bnd[t + 1], n_owned, 3, kind, hrule, B)
     for i in prange(n_owned):
         acc = np.zeros(10)
         for t in range(nchunk):
@@ -1263,29 +1266,30 @@ def strain_rate_pairs(x, v, m, rho, h, offsets, idx, n_owned, dim, kind, hrule, 
         drho[i] = acc[nb - 1]
 
 
-@njit(cache=True, inline="always")
-def _mom_rows(x, v, m, rho, h, c, A, offsets, idx, lo, hi, n_owned, dim, kind, hrule,
-              alpha, beta, B):
+@njit(cache=True, inline="always", fastmath={"contract"})
+def _mom_rows(P, offsets, idx, lo, hi, n_owned, dim, kind, hrule, alpha, beta, B):
     """Momentum pair loop over the rows ``lo <= i < hi`` into ``B`` ((n_owned, dim + 1):
-    the force, then the viscous heating). ``A`` holds ``sigma/rho^2`` compactly: 1D (xx),
-    2D (xx, yy, xy), 3D Voigt. ``dim`` is a literal at every call site."""
+    the force, then the viscous heating). ``P`` packs every row's ``x, v, h, c, rho, m``
+    and ``A = sigma/rho^2`` compactly (1D xx; 2D xx, yy, xy; 3D Voigt) from column
+    ``2 dim + 4`` (one or two cache lines per neighbour instead of seven arrays). ``dim``
+    is a literal at every call site."""
     for i in range(lo, hi):
-        xi0 = x[i, 0]
-        xi1 = x[i, 1] if dim > 1 else 0.0
-        xi2 = x[i, 2] if dim > 2 else 0.0
-        vi0 = v[i, 0]
-        vi1 = v[i, 1] if dim > 1 else 0.0
-        vi2 = v[i, 2] if dim > 2 else 0.0
-        sxx = A[i, 0]
-        syy = A[i, 1] if dim > 1 else 0.0
-        sxy = A[i, 2] if dim == 2 else (A[i, 3] if dim == 3 else 0.0)
-        szz = A[i, 2] if dim == 3 else 0.0
-        syz = A[i, 4] if dim == 3 else 0.0
-        szx = A[i, 5] if dim == 3 else 0.0
-        hi_ = h[i]
-        ci = c[i]
-        rhoi = rho[i]
-        mi = m[i]
+        xi0 = P[i, 0]
+        xi1 = P[i, 1] if dim > 1 else 0.0
+        xi2 = P[i, 2] if dim > 2 else 0.0
+        vi0 = P[i, dim]
+        vi1 = P[i, dim + 1] if dim > 1 else 0.0
+        vi2 = P[i, dim + 2] if dim > 2 else 0.0
+        sxx = P[i, 2 * dim + 4]
+        syy = P[i, 2 * dim + 4 + 1] if dim > 1 else 0.0
+        sxy = P[i, 2 * dim + 4 + 2] if dim == 2 else (P[i, 2 * dim + 4 + 3] if dim == 3 else 0.0)
+        szz = P[i, 2 * dim + 4 + 2] if dim == 3 else 0.0
+        syz = P[i, 2 * dim + 4 + 4] if dim == 3 else 0.0
+        szx = P[i, 2 * dim + 4 + 5] if dim == 3 else 0.0
+        hi_ = P[i, 2 * dim]
+        ci = P[i, 2 * dim + 1]
+        rhoi = P[i, 2 * dim + 2]
+        mi = P[i, 2 * dim + 3]
         f0 = 0.0
         f1 = 0.0
         f2 = 0.0
@@ -1294,62 +1298,62 @@ def _mom_rows(x, v, m, rho, h, c, A, offsets, idx, lo, hi, n_owned, dim, kind, h
             j = idx[p]
             if j <= i:
                 continue
-            dx0 = xi0 - x[j, 0]
+            dx0 = xi0 - P[j, 0]
             r2 = dx0 * dx0
             dx1 = 0.0
             dx2 = 0.0
             if dim > 1:
-                dx1 = xi1 - x[j, 1]
+                dx1 = xi1 - P[j, 1]
                 r2 += dx1 * dx1
             if dim > 2:
-                dx2 = xi2 - x[j, 2]
+                dx2 = xi2 - P[j, 2]
                 r2 += dx2 * dx2
-            hij = pair_h(hrule, hi_, h[j])
+            hij = pair_h(hrule, hi_, P[j, 2 * dim])
             if r2 >= 4.0 * hij * hij or r2 == 0.0:
                 continue
             fw = _fw_pair(kind, dim, r2, hij)
-            dv0 = vi0 - v[j, 0]
+            dv0 = vi0 - P[j, dim]
             vx = dv0 * dx0
             dv1 = dv2 = g1 = g2 = p1 = p2 = 0.0
             if dim > 1:
-                dv1 = vi1 - v[j, 1]
+                dv1 = vi1 - P[j, dim + 1]
                 vx += dv1 * dx1
             if dim > 2:
-                dv2 = vi2 - v[j, 2]
+                dv2 = vi2 - P[j, dim + 2]
                 vx += dv2 * dx2
             # Pi_ij = (-alpha c_ij mu + beta mu^2)/rho_ij with mu = h v.x/(r^2 + 0.01 h^2)
             # when approaching: as (-alpha c_ij + beta rho_ij mu') mu', mu' = mu/rho_ij, with
             # one division and no branch (mu' = 0 when receding)
-            rij = 0.5 * (rhoi + rho[j])
+            rij = 0.5 * (rhoi + P[j, 2 * dim + 2])
             mu = hij * min(vx, 0.0) / ((r2 + 0.01 * hij * hij) * rij)
-            pi = (-alpha * 0.5 * (ci + c[j]) + beta * rij * mu) * mu
+            pi = (-alpha * 0.5 * (ci + P[j, 2 * dim + 1]) + beta * rij * mu) * mu
             g0 = fw * dx0
-            mm = mi * m[j]
-            axx = sxx + A[j, 0] - pi
+            mm = mi * P[j, 2 * dim + 3]
+            axx = sxx + P[j, 2 * dim + 4] - pi
             if dim == 1:
                 p0 = mm * (axx * g0)
                 hv = 0.5 * pi * (dv0 * g0)
             elif dim == 2:
                 g1 = fw * dx1
-                ayy = syy + A[j, 1] - pi
-                axy = sxy + A[j, 2]
+                ayy = syy + P[j, 2 * dim + 4 + 1] - pi
+                axy = sxy + P[j, 2 * dim + 4 + 2]
                 p0 = mm * (axx * g0 + axy * g1)
                 p1 = mm * (axy * g0 + ayy * g1)
                 hv = 0.5 * pi * (dv0 * g0 + dv1 * g1)
             else:
                 g1 = fw * dx1
                 g2 = fw * dx2
-                ayy = syy + A[j, 1] - pi
-                azz = szz + A[j, 2] - pi
-                axy = sxy + A[j, 3]
-                ayz = syz + A[j, 4]
-                azx = szx + A[j, 5]
+                ayy = syy + P[j, 2 * dim + 4 + 1] - pi
+                azz = szz + P[j, 2 * dim + 4 + 2] - pi
+                axy = sxy + P[j, 2 * dim + 4 + 3]
+                ayz = syz + P[j, 2 * dim + 4 + 4]
+                azx = szx + P[j, 2 * dim + 4 + 5]
                 p0 = mm * (axx * g0 + axy * g1 + azx * g2)
                 p1 = mm * (axy * g0 + ayy * g1 + ayz * g2)
                 p2 = mm * (azx * g0 + ayz * g1 + azz * g2)
                 hv = 0.5 * pi * (dv0 * g0 + dv1 * g1 + dv2 * g2)
             f0 += p0
-            de += m[j] * hv
+            de += P[j, 2 * dim + 3] * hv
             if dim > 1:
                 f1 += p1
             if dim > 2:
@@ -1369,7 +1373,7 @@ def _mom_rows(x, v, m, rho, h, c, A, offsets, idx, lo, hi, n_owned, dim, kind, h
             B[i, 2] += f2
 
 
-@njit(cache=True, parallel=True)
+@njit(cache=True, parallel=True, fastmath={"contract"})
 def momentum_pairs(x, v, m, rho, h, c, stress, offsets, idx, n_owned, dim, kind, hrule,
                    alpha, beta, nchunk, force, dedt, bounds=None):
     r""":func:`momentum` (plain gradient) evaluating each pair once: the pair force is
@@ -1379,18 +1383,26 @@ def momentum_pairs(x, v, m, rho, h, c, stress, offsets, idx, n_owned, dim, kind,
     :func:`strain_rate_pairs`."""
     n = x.shape[0]
     na = 1 if dim == 1 else (3 if dim == 2 else 6)
-    A = np.empty((n, na))
+    a0 = 2 * dim + 4
+    P = np.empty((n, a0 + na))
     for j in prange(n):
+        for k in range(dim):
+            P[j, k] = x[j, k]
+            P[j, dim + k] = v[j, k]
+        P[j, 2 * dim] = h[j]
+        P[j, 2 * dim + 1] = c[j]
+        P[j, 2 * dim + 2] = rho[j]
+        P[j, 2 * dim + 3] = m[j]
         rj2 = 1.0 / (rho[j] * rho[j])
         if dim == 1:
-            A[j, 0] = stress[j, 0] * rj2
+            P[j, a0] = stress[j, 0] * rj2
         elif dim == 2:
-            A[j, 0] = stress[j, 0] * rj2
-            A[j, 1] = stress[j, 1] * rj2
-            A[j, 2] = stress[j, 3] * rj2
+            P[j, a0] = stress[j, 0] * rj2
+            P[j, a0 + 1] = stress[j, 1] * rj2
+            P[j, a0 + 2] = stress[j, 3] * rj2
         else:
             for k in range(6):
-                A[j, k] = stress[j, k] * rj2
+                P[j, a0 + k] = stress[j, k] * rj2
     if bounds is None:
         bnd = pair_chunks(offsets, idx, n_owned, nchunk)
     else:
@@ -1403,14 +1415,14 @@ def momentum_pairs(x, v, m, rho, h, c, stress, offsets, idx, n_owned, dim, kind,
             for k in range(nb):
                 B[i, k] = 0.0
         if dim == 1:
-            _mom_rows(x, v, m, rho, h, c, A, offsets, idx, bnd[t], bnd[t + 1], n_owned, 1,
-                      kind, hrule, alpha, beta, B)
+            _mom_rows(P, offsets, idx, bnd[t], bnd[t + 1], n_owned, 1, kind, hrule, alpha,
+                      beta, B)
         elif dim == 2:
-            _mom_rows(x, v, m, rho, h, c, A, offsets, idx, bnd[t], bnd[t + 1], n_owned, 2,
-                      kind, hrule, alpha, beta, B)
+            _mom_rows(P, offsets, idx, bnd[t], bnd[t + 1], n_owned, 2, kind, hrule, alpha,
+                      beta, B)
         else:
-            _mom_rows(x, v, m, rho, h, c, A, offsets, idx, bnd[t], bnd[t + 1], n_owned, 3,
-                      kind, hrule, alpha, beta, B)
+            _mom_rows(P, offsets, idx, bnd[t], bnd[t + 1], n_owned, 3, kind, hrule, alpha,
+                      beta, B)
     for i in prange(n_owned):
         a0 = 0.0
         a1 = 0.0
