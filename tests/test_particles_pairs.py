@@ -154,3 +154,21 @@ def test_body_pair_mode_once_equals_gather():
     assert _rel(a.D, g.D) < 1e-11
     assert _rel(a.density, g.density) < 1e-13
     assert _rel(a.x, g.x) < 1e-14
+
+
+def test_cell_order_is_a_permutation_sorted_by_cell():
+    x, *_ = _set(2, 3000, 0, 5)
+    cell = 0.26
+    order = K.cell_order(x, cell)
+    assert np.array_equal(np.sort(order), np.arange(3000))
+    y = x[order]
+    k = np.floor((y - x.min(0)) / cell).astype(int)
+    key = k[:, 1] * (k[:, 0].max() + 1) + k[:, 0]
+    assert np.all(np.diff(key) >= 0)
+    # neighbours end up close in index: the median index distance of a pair drops
+    nl = neighbours(y, np.full(3000, 0.13), sort=False)
+    i, j = np.repeat(np.arange(3000), np.diff(nl.offsets)), nl.indices
+    nl0 = neighbours(x, np.full(3000, 0.13), sort=False)
+    i0, j0 = np.repeat(np.arange(3000), np.diff(nl0.offsets)), nl0.indices
+    assert np.median(np.abs(i - j)) < 0.1 * np.median(np.abs(i0 - j0))
+    assert K.cell_order(np.zeros((0, 2)), 1.0).size == 0

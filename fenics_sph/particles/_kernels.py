@@ -198,6 +198,46 @@ def bin_sources(xs, dim, lo, cell, ncell):
     return order, start
 
 
+@njit(cache=True)
+def cell_order(x, cell):
+    """A permutation of the rows of ``x`` (n, dim) that sorts them by cubic cells of side
+    ``cell`` (m; about the kernel support 2h): cell rows in x fastest, then y, then z, the
+    original order kept inside a cell. Rows reordered by it put a particle's neighbours
+    within a few cell rows of it, which the pair loops read from cache; on a shuffled
+    2D dam break the pair loops ran 1.5-1.65x slower than in this order (docs/sph.md).
+
+    The particle body does not reorder itself (its row order is owned by the MPI layer);
+    whoever owns the order applies ``order`` to every per-particle array at once.
+    Returns ``order`` (n,) int64.
+    """
+    n = x.shape[0]
+    dim = x.shape[1]
+    if n == 0:
+        return np.zeros(0, dtype=np.int64)
+    lo = np.zeros(3)
+    hi = np.zeros(3)
+    for d in range(dim):
+        lo[d] = x[0, d]
+        hi[d] = x[0, d]
+    for i in range(n):
+        for d in range(dim):
+            lo[d] = min(lo[d], x[i, d])
+            hi[d] = max(hi[d], x[i, d])
+    c = cell
+    while True:                          # at most 4 n + 64 cells (sparse sets)
+        total = 1.0
+        for d in range(dim):
+            total *= np.floor((hi[d] - lo[d]) / c) + 1.0
+        if total <= 4 * n + 64:
+            break
+        c *= 1.5
+    ncell = np.ones(3, dtype=np.int64)
+    for d in range(dim):
+        ncell[d] = int(np.floor((hi[d] - lo[d]) / c)) + 1
+    order, _ = bin_sources(x, dim, lo, c, ncell)
+    return order
+
+
 @njit(cache=True, parallel=True)
 def _search_pass(xq, hq, xs, hs, dim, hrule, radius, lo, cell, ncell, order, start,
                  offsets, idx, fill, reach):
