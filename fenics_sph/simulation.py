@@ -122,6 +122,7 @@ class Simulation:
         """Check every body and open the outputs (called by the first step)."""
         if self._initialized:
             return
+        self._prepare_bodies()
         for b in self.bodies:
             b.initialize(self.t)
         if self.contact is not None:
@@ -131,6 +132,26 @@ class Simulation:
         self._initialized = True
         for w in self._outputs:
             w.maybe_write(self)
+
+    def _prepare_bodies(self) -> None:
+        """Before the bodies' ``initialize``: particle bodies in a contact whose particle
+        participant does not take distributed particles (no ``supports_distributed`` on
+        :class:`fenics_sph.coupling.participants.ParticlePoints`) stay replicated on every
+        rank (``keep_replicated``), so the coupled run stays right under MPI."""
+        if self.contact is None:
+            return
+        try:
+            from fenics_sph.coupling.participants import ParticlePoints
+        except ImportError:  # pragma: no cover - the coupling is part of the package
+            return
+        if getattr(ParticlePoints, "supports_distributed", False):
+            return
+        pairs = getattr(self.contact, "pairs", None)
+        used = None if pairs is None else {nm for p in pairs for nm in p}
+        for b in self.bodies:
+            if hasattr(b, "keep_replicated") and (used is None or b.name in used):
+                b.keep_replicated("the contact operator does not take distributed "
+                                  "particles yet")
 
     # -- time stepping ----------------------------------------------------------------
     def critical_dt(self) -> float:

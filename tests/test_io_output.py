@@ -167,7 +167,7 @@ def test_field_selection_and_unknown_field(comm, tmp_path_factory):
     with h5py.File(d / "sel_bar.h5", "r") as f:
         assert set(f["Function"]) == {"velocity"}
     with h5py.File(d / "sel_water.h5", "r") as f:
-        assert set(f["Step0"]) == {"position", "velocity", "density", "connectivity"}
+        assert set(f["Step0"]) == {"position", "velocity", "density", "connectivity", "gid"}
 
 
 @pytest.mark.mpi

@@ -437,6 +437,8 @@ def restart(sim, path: str | os.PathLike) -> None:
     """
     ck = read_checkpoint(path, sim)
     t = float(ck["simulation"]["t"])
+    if not sim._initialized:
+        sim._prepare_bodies()
     for b in sim.bodies:
         b.initialize(t)
     if sim.contact is not None and not sim._initialized:

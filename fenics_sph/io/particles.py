@@ -17,14 +17,17 @@ dataset                   shape       meaning, unit
 ``smoothing_length``      (N,)        h, m
 ``body_id``               (N,)        the body's index in the Simulation (int32)
 ``active``                (N,)        1 for an active particle, 0 for an eroded one
+``gid``                   (N,)        the particle's global id (int64; always written)
 ``connectivity``          (N,)        0..N-1 (the polyvertex topology)
 ========================  ==========  ===========================================
 
 and ``{path}_{body}.xdmf`` is the XDMF 3 temporal collection that ParaView (XDMF3 reader)
 and meshio (``meshio.xdmf.TimeSeriesReader``) open; it is rewritten (atomically) after every
 output, so a run that stops leaves a readable file. Under MPI every rank writes the rows
-it owns; a body whose particles are replicated on every rank (the particle body of today)
-is written once, from rank 0's copy.
+it owns (one file for all ranks, parallel HDF5), in rank order: the rows of a distributed
+body are not in particle order and change order when particles migrate, so sort by
+``gid`` to follow a particle or compare with a serial run. A body whose particles are
+replicated on every rank (``distribute=False``) is written once, from rank 0's copy.
 """
 
 from __future__ import annotations
@@ -83,6 +86,7 @@ def particle_fields(body, body_id: int) -> dict[str, np.ndarray]:
         "smoothing_length": np.asarray(body.h[:n], dtype=np.float64),
         "body_id": np.full(n, body_id, dtype=np.int32),
         "active": np.asarray(getattr(body, "active", np.ones(n, bool))[:n], dtype=np.int32),
+        "gid": np.asarray(getattr(body, "gid", np.arange(n))[:n], dtype=np.int64),
     }
     return out
 
@@ -127,7 +131,7 @@ class ParticleSeries:
         """Append the particles at time ``t`` (collective)."""
         comm = self.comm
         allf = particle_fields(self.body, self.body_id)
-        fields = {k: allf[k] for k in ["position", *self.fields]}
+        fields = {k: allf[k] for k in ["position", "gid", *self.fields]}
         n_local = len(fields["position"])
         if not is_distributed(self.body) and comm.rank != 0:
             n_local = 0
@@ -175,6 +179,9 @@ class ParticleSeries:
                '  <Geometry GeometryType="XYZ">',
                "    " + _item(h5name, f"{s}/position", (N, 3), np.float64),
                "  </Geometry>"]
+        out += ['  <Attribute Name="gid" AttributeType="Scalar" Center="Node">',
+                "    " + _item(h5name, f"{s}/gid", (N,), np.int64),
+                "  </Attribute>"]
         for name in self.fields:
             nc, typ = PARTICLE_FIELDS[name]
             dtype = np.int32 if name in ("body_id", "active") else np.float64

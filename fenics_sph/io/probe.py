@@ -201,8 +201,14 @@ class Probe:
             x = np.zeros((len(b.positions), 3))
             x[:, :g] = b.positions
             n = len(x)
-            tol = float(np.max(b.spacing))
-            lo, hi = x.min(axis=0) - 0.5 * tol, x.max(axis=0) + 0.5 * tol
+            tol = float(np.max(b.spacing)) if n else 0.0
+            lo = x.min(axis=0) - 0.5 * tol if n else np.full(3, np.inf)
+            hi = x.max(axis=0) + 0.5 * tol if n else np.full(3, -np.inf)
+            if is_distributed(b):
+                tol = comm.allreduce(tol, op=MPI.MAX)
+                lo, hi = lo.copy(), hi.copy()
+                comm.Allreduce(MPI.IN_PLACE, lo, op=MPI.MIN)
+                comm.Allreduce(MPI.IN_PLACE, hi, op=MPI.MAX)
         d = np.sqrt(((x - p) ** 2).sum(axis=1)) if n else np.zeros(0)
         i = int(np.argmin(d)) if n else -1
         dmin = float(d[i]) if n else np.inf
@@ -222,6 +228,12 @@ class Probe:
         self._owner = owner if is_distributed(b) else 0
         self._node = i if comm.rank == self._owner else -1
         self.node_distance = best
+        # a distributed particle body: follow the particle by its global id (it may
+        # migrate to another rank)
+        self._gid = None
+        if not hasattr(b, "V") and is_distributed(b):
+            self._gid = comm.bcast(int(b.gid[i]) if comm.rank == owner else None,
+                                   root=owner)
 
     # -- sampling -----------------------------------------------------------------------
     def sample(self, sim) -> np.ndarray:
@@ -232,6 +244,15 @@ class Probe:
         if q in _POINT_QUANTITIES:
             g = self._gdim()
             val = None
+            if getattr(self, "_gid", None) is not None:
+                rows = np.flatnonzero(b.gid == self._gid)
+                if rows.size:
+                    if q == "displacement":
+                        arr = b.positions[rows[0]] - b.X[rows[0]]
+                    else:
+                        arr = (b.velocities if q == "velocity" else b.a)[rows[0]]
+                    val = np.array(arr, dtype=float)
+                return next(v for v in comm.allgather(val) if v is not None)
             if comm.rank == self._owner:
                 if hasattr(b, "V"):
                     arr = {"displacement": b.u, "velocity": b.v,
@@ -252,7 +273,7 @@ class Probe:
                 a = b.a.x.array[:no].reshape(-1, g)
             else:
                 m = np.repeat(np.asarray(b.m)[:, None], g, axis=1)
-                a = b.a
+                a = np.asarray(b.a).reshape(-1, g)
             loc = np.concatenate([(m * a).sum(axis=0), m.sum(axis=0)])
             if is_distributed(b):
                 tot = np.zeros_like(loc)

@@ -1,8 +1,10 @@
 r"""The particle body: SPH arrays and the body protocol of :class:`fenics_sph.Simulation`.
 
-A :class:`ParticleBody` holds the owned particles of one body (every rank holds all
-particles for now; the layout is owned rows first, then ghost rows, so a later MPI halo can
-be appended like the symmetry ghosts are). One step of the central-difference loop
+A :class:`ParticleBody` holds the owned particles of one body. Under MPI the particles are
+distributed over ``comm`` by recursive coordinate bisection (``distribute=True``, the
+default; :mod:`fenics_sph.particles.parallel`); the rows of the kernel arrays are the owned
+particles, then the halo copies of other ranks' particles within reach, then the symmetry
+ghosts (mirrors of owned and halo rows). One step of the central-difference loop
 (theory.md section 3, thesis Fig. 2.2):
 
 * :meth:`ParticleBody.update_state` ``(dt^(n-1/2))``: positions at the half step
@@ -23,6 +25,8 @@ import time
 from collections.abc import Sequence
 from typing import Callable
 
+import logging
+
 import numba
 import numpy as np
 from mpi4py import MPI
@@ -31,10 +35,20 @@ from fenics_sph.errors import SimulationError
 from fenics_sph.materials.base import Material
 from fenics_sph.particles import _kernels as K
 from fenics_sph.particles.kernels import NeighbourList, hrule_code, kernel_kind, neighbours
+from fenics_sph.particles.parallel import RCB, HaloPlan, migrate
 
 __all__ = ["ParticleBody"]
 
-_TIMERS = ("neighbours", "density", "forces", "integration")
+_TIMERS = ("neighbours", "density", "forces", "integration", "halo")
+
+log = logging.getLogger("fenics_sph")
+
+#: the owned per-particle arrays (rows move with the particle at a migration), besides the
+#: material state
+_PARTICLE_ARRAYS = ("x", "v", "a", "force", "m", "h", "h0", "spacing", "rho0", "X", "active",
+                    "c", "dedt_visc", "L", "D", "W", "F", "C", "gid", "_pmask")
+#: halo values refreshed by the exchanges of a step (``_halo_<name>`` arrays)
+_HALO_FIELDS = {"x": "d", "v": "d", "rho": 1, "h": 1, "c": 1, "stress": 6, "C": 9, "P": 9}
 
 
 def _as_points(name: str, a, dim: int | None = None) -> np.ndarray:
@@ -78,7 +92,17 @@ class ParticleBody:
         density: initial densities, kg/m^3 (default ``material.rho0``).
         dim: the space dimension (checked against ``positions``; default from the array).
         name: the body's name in the simulation.
-        comm: MPI communicator (default ``MPI.COMM_WORLD``); particles are replicated.
+        comm: MPI communicator (default ``MPI.COMM_WORLD``).
+        distribute: distribute the particles over ``comm`` (default True; effective when
+            ``comm.size > 1``, see :attr:`distributed`): each rank owns the particles in its
+            box of a recursive coordinate bisection and holds halo copies of the others'
+            particles within reach. False: every rank holds and computes all particles.
+        imbalance: re-bisect when ``max/mean`` of the owned counts exceeds this at a
+            neighbour-list rebuild (>= 1; default 1.2).
+        owner_rank: the initial owner rank of every particle, ints (n,) in
+            ``[0, comm.size)`` (default: by recursive coordinate bisection). The particles
+            then stay where they are until the imbalance is exceeded (e.g. all on rank 0
+            with a large ``imbalance``: the other ranks own none).
         kernel: ``"cubic"`` (B-spline) or ``"wendland"`` (C2); support radius 2h.
         h_rule: pair smoothing length ``"mean"`` (``(h_i+h_j)/2``) or ``"max"``.
         alpha, beta: Monaghan's artificial viscosity coefficients (Eq. 4.10), >= 0.
@@ -112,7 +136,8 @@ class ParticleBody:
                  corrected: bool = False, formulation: str = "updated",
                  gravity: Sequence[float] | None = None, xsph: float = 0.0,
                  courant: float = 0.3, variable_h: bool = False, domain=None,
-                 skin: float = 0.1, damping: float = 0.0, damping_until: float | None = None):
+                 skin: float = 0.1, damping: float = 0.0, damping_until: float | None = None,
+                 distribute: bool = True, imbalance: float = 1.2, owner_rank=None):
         if dim is not None and int(dim) not in (1, 2, 3):
             raise ValueError(f"dim={dim!r}: must be 1, 2 or 3")
         x = _as_points("positions", positions, None if dim is None else int(dim))
@@ -152,6 +177,31 @@ class ParticleBody:
                              f"spacing={dp[bad]!r}); allowed range [spacing/2, inf)")
         self.name = str(name)
         self.comm = comm if comm is not None else MPI.COMM_WORLD
+        try:
+            imb = float(imbalance)
+        except (TypeError, ValueError):
+            raise TypeError(f"imbalance must be a real number, got {imbalance!r}") from None
+        if not (np.isfinite(imb) and imb >= 1.0):
+            raise ValueError(f"imbalance={imbalance!r}: the allowed max/mean ratio of the "
+                             "owned particle counts must be a finite number >= 1")
+        self.imbalance = imb
+        self._owner_rank = None
+        if owner_rank is not None:
+            o = np.asarray(owner_rank)
+            if o.shape != (n,) or o.dtype.kind not in "iu":
+                raise ValueError(f"owner_rank: integers of shape ({n},) expected, got "
+                                 f"{o.dtype} {o.shape}")
+            if o.size and (o.min() < 0 or o.max() >= self.comm.size):
+                raise ValueError(f"owner_rank: must lie in [0, {self.comm.size}) (the ranks "
+                                 f"of comm), got [{o.min()}, {o.max()}]")
+            self._owner_rank = o.astype(np.int64)
+        #: True when the particles are distributed over ``comm`` (``comm.size > 1`` and
+        #: ``distribute``); the rows ``[:n_owned]`` are then this rank's particles only
+        self.distributed = bool(distribute) and self.comm.size > 1
+        #: incremented whenever the owned rows change (a migration or reordering)
+        self.layout_version = 0
+        self.n_migrations = 0
+        self.n_rebalances = 0
         self.kernel = kernel
         self._kind = kernel_kind(kernel)
         self.h_rule = h_rule
@@ -220,12 +270,27 @@ class ParticleBody:
         self.W = np.zeros((n, 3, 3))
         self.F = np.tile(np.eye(3), (n, 1, 1))  # deformation gradient (total-Lagrangian)
         self.C = np.tile(np.eye(3), (n, 1, 1))  # gradient correction
+        #: global particle ids (int64) of the owned rows: the index in the input arrays
+        self.gid = np.arange(n, dtype=np.int64)
+        self._pmask = np.zeros((n, 0), dtype=bool)  # prescribed-velocity group members
+        # the halo (distributed bodies): static copies, then values of the last exchange
+        self._halo: HaloPlan | None = None
+        self._rcb: RCB | None = None
+        self._rcb_nodes = np.zeros((0, 6))
+        self._balance = 1.0                     # max/mean right after the last bisection
+        self._halo_gid = np.zeros(0, dtype=np.int64)
+        self._halo_m = np.zeros(0)
+        self._halo_active = np.zeros(0, dtype=bool)
+        self._halo_X = np.zeros((0, d))
+        self._halo_rho0 = np.zeros(0)
+        self._halo_h0 = np.zeros(0)
+        self._reset_halo_values(0)
         # ghosts: affine images x_g = A x_src + b of owned particles (symmetry planes)
         self._planes: list[tuple[np.ndarray, np.ndarray]] = []
         self._g_src = np.zeros(0, dtype=np.int64)
         self._g_A = np.zeros((0, d, d))
         self._g_b = np.zeros((0, d))
-        self._prescribed: list[tuple[np.ndarray, np.ndarray, float | None]] = []
+        self._prescribed: list[tuple[int, np.ndarray, float | None]] = []
         self._prescribed_specs: list[tuple[Callable, object, float | None]] = []
         self.nlist: NeighbourList | None = None
         self._x_build = None
@@ -342,7 +407,7 @@ class ParticleBody:
             until: time, s, after which the particles move freely (default: forever).
 
         Returns:
-            The number of particles selected.
+            The number of particles selected (over all ranks).
         """
         mask = self._mask(where, "where")
         val = np.array([np.nan if c is None else float(c)
@@ -351,10 +416,11 @@ class ParticleBody:
             raise ValueError(f"value: {self.dim} components expected, got {val.shape[0]}")
         if until is not None and not float(until) > 0.0:
             raise ValueError(f"until={until!r}: must be > 0 (s)")
-        self._prescribed.append((np.flatnonzero(mask), val,
+        self._pmask = np.concatenate([self._pmask, mask[:, None]], axis=1)
+        self._prescribed.append((self._pmask.shape[1] - 1, val,
                                  None if until is None else float(until)))
         self._apply_prescribed(self.t)
-        return int(mask.sum())
+        return self._global_count(int(mask.sum()))
 
     def symmetry_plane(self, point, normal) -> None:
         """A symmetry (free-slip wall) plane through ``point`` with ``normal`` (m).
@@ -380,20 +446,32 @@ class ParticleBody:
         """Take particles out of every sum (erosion, or particles a user removes).
 
         Args:
-            where: a boolean mask (n,) or a function of the coordinates (3, n) as in
-                :meth:`prescribe_velocity`. Inactive particles keep their mass and state
-                but feel and exert no forces and do not move.
+            where: a boolean mask (n_owned,) (this rank's rows) or a function of the
+                coordinates (3, n) as in :meth:`prescribe_velocity`. Inactive particles
+                keep their mass and state but feel and exert no forces and do not move.
 
         Returns:
-            The number of particles deactivated now.
+            The number of particles deactivated now (over all ranks).
         """
         mask = self._mask(where, "where") if callable(where) else np.asarray(where, bool)
         if mask.shape != (self.n_owned,):
             raise ValueError(f"where: a mask of shape ({self.n_owned},) expected")
         new = int(np.sum(mask & self.active))
         self.active &= ~mask
-        self.nlist = None          # rebuilt without them
-        return new
+        self.nlist = None          # rebuilt without them (on every rank)
+        return self._global_count(new)
+
+    def _global_count(self, k: int) -> int:
+        """``k`` summed over the ranks once the particles are distributed."""
+        if self.distributed and self._initialized:
+            return int(self.comm.allreduce(int(k), op=MPI.SUM))
+        return int(k)
+
+    @property
+    def n_global(self) -> int:
+        """The number of particles of the body over all ranks (collective once
+        distributed)."""
+        return self._global_count(self.n_owned)
 
     def _mask(self, where, argname) -> np.ndarray:
         x3 = np.zeros((3, self.n_owned))
@@ -422,37 +500,186 @@ class ParticleBody:
         if self.domain is not None:
             self._check_domain(0, t, error=ValueError)
         self.c[:] = self.material.wave_speed(self.state)
+        if self.distributed:
+            self._distribute()
         if self.formulation == "total_lagrangian":
             self.X = self.x.copy()
             self._build_tl_list()
             if self.corrected:
-                K.correction_matrices(self.X, self.m, self.rho0, self.h0, self.nlist.offsets,
+                XA = self._cat(self.X, self._halo_X)
+                K.correction_matrices(XA, self._cat(self.m, self._halo_m),
+                                      self._cat(self.rho0, self._halo_rho0),
+                                      self._cat(self.h0, self._halo_h0), self.nlist.offsets,
                                       self.nlist.indices, self.n_owned, self.dim, self._kind,
                                       self._hrule, self.C)
+                if self._halo is not None:
+                    (self._halo_C,) = self._halo.exchange(self.C)
         self._apply_prescribed(t)
         self._initialized = True
+
+    def keep_replicated(self, reason: str) -> None:
+        """Keep every particle on every rank (``distribute=False`` behaviour), e.g. for a
+        contact operator that does not support distributed particles; before the first
+        step only."""
+        if self._initialized and self.distributed:
+            raise RuntimeError(f"body {self.name!r}: already distributed")
+        if self.distributed:
+            self.distributed = False
+            if self.comm.rank == 0:
+                log.info("body %r: particles replicated on every rank (%s)", self.name,
+                         reason)
+
+    # ------------------------------------------------------------------------------------
+    # distribution over the ranks (fenics_sph.particles.parallel)
+    # ------------------------------------------------------------------------------------
+    def _particle_arrays(self) -> list[np.ndarray]:
+        return ([getattr(self, k) for k in _PARTICLE_ARRAYS]
+                + [getattr(self.state, k) for k in self.state.__slots__])
+
+    def _set_particle_arrays(self, arrays: list[np.ndarray]) -> None:
+        na = len(_PARTICLE_ARRAYS)
+        for k, a in zip(_PARTICLE_ARRAYS, arrays[:na]):
+            setattr(self, k, np.ascontiguousarray(a))
+        st = type(self.state).__new__(type(self.state))
+        for k, a in zip(self.state.__slots__, arrays[na:]):
+            setattr(st, k, np.ascontiguousarray(a))
+        self.state = st
+        self.n_owned = int(self.x.shape[0])
+        self.nlist = None
+        self.layout_version += 1
+
+    def _distribute(self) -> None:
+        """First distribution (collective): every rank holds all particles; keep a
+        contiguous slice, bisect, migrate to the boxes."""
+        P, r = self.comm.size, self.comm.rank
+        n = self.n_owned
+        rows = np.arange(r * n // P, (r + 1) * n // P)
+        self._set_particle_arrays([a[rows] for a in self._particle_arrays()])
+        if self._owner_rank is not None:
+            self._migrate(self._owner_rank[rows])
+            self._owner_rank = None
+        else:
+            self._migrate(self._bisect(self.x))
+        if n < P and r == 0:
+            log.warning("body %r: %d particles on %d ranks: %d ranks own none (valid, they "
+                        "only wait)", self.name, n, P, P - n)
+
+    def _bisect(self, x: np.ndarray) -> np.ndarray:
+        """A new bisection of the owned positions ``x`` (collective); returns the owner
+        rank of every owned particle under it."""
+        self._rcb = RCB.build(self.comm, x)
+        self._rcb_nodes = self._rcb.to_array()
+        self.n_rebalances += 1
+        dest = self._rcb.owner(x)
+        counts = np.bincount(dest, minlength=self.comm.size)
+        self.comm.Allreduce(MPI.IN_PLACE, counts, op=MPI.SUM)
+        mean = counts.sum() / counts.size
+        self._balance = float(counts.max() / mean) if mean > 0 else 1.0
+        return dest
+
+    def _migrate(self, dest: np.ndarray) -> bool:
+        """Move every particle to rank ``dest`` (collective); False if none moved."""
+        moving = int(np.count_nonzero(dest != self.comm.rank))
+        if not self.comm.allreduce(moving, op=MPI.SUM):
+            return False
+        self._set_particle_arrays(migrate(self.comm, dest, self._particle_arrays()))
+        self.n_migrations += 1
+        return True
+
+    def _redistribute(self, x: np.ndarray) -> bool:
+        """At a rebuild: migrate the particles that left their rank's box (positions
+        ``x``), re-bisecting first when the counts would exceed the imbalance."""
+        if self._rcb is not None:
+            dest = self._rcb.owner(x)
+        else:   # owners given by owner_rank: kept until the imbalance is exceeded
+            dest = np.full(self.n_owned, self.comm.rank, dtype=np.int64)
+        counts = np.bincount(dest, minlength=self.comm.size)
+        self.comm.Allreduce(MPI.IN_PLACE, counts, op=MPI.SUM)
+        mean = counts.sum() / counts.size
+        ratio = counts.max() / mean if mean > 0 else 1.0
+        if ratio > self.imbalance and (self._rcb is None
+                                       or ratio > self._balance * (1.0 + 1e-9)):
+            # (a bisection that could not get below the limit, e.g. for tied
+            # coordinates, is not repeated until the counts drift further)
+            dest = self._bisect(x)
+        return self._migrate(dest)
+
+    def _reset_halo_values(self, nh: int) -> None:
+        d = self.dim
+        for k, w in _HALO_FIELDS.items():
+            w = d if w == "d" else w
+            shape = (nh, 3, 3) if k in ("C", "P") else ((nh,) if w == 1 else (nh, w))
+            setattr(self, f"_halo_{k}", np.zeros(shape))
+        if "C" in _HALO_FIELDS:
+            self._halo_C[:] = np.eye(3)
+
+    def _build_halo(self, x: np.ndarray, reach: float) -> None:
+        """The halo plan for the owned positions ``x`` and its static copies (gid, mass,
+        active flag, reference data) (collective)."""
+        t0 = time.perf_counter()
+        h = self.h0 if self.formulation == "total_lagrangian" else self.h
+        plan = HaloPlan.build(self.comm, x, h, reach)
+        self._halo = plan
+        nh = plan.n_halo
+        self._reset_halo_values(nh)
+        (self._halo_gid, self._halo_active) = plan.exchange_any(self.gid, self.active)
+        (self._halo_m, self._halo_X, self._halo_rho0, self._halo_h0, self._halo_x,
+         self._halo_h) = plan.exchange(self.m, self.X, self.rho0, self.h0, x, self.h)
+        self.timings["halo"] += time.perf_counter() - t0
+
+    def _refresh_halo(self, **fields) -> None:
+        """Exchange the current values of the owned rows of ``fields`` into the halo rows
+        ``_halo_<name>`` (one Alltoallv; collective)."""
+        if self._halo is None:
+            return
+        t0 = time.perf_counter()
+        names = list(fields)
+        vals = self._halo.exchange(*(np.asarray(fields[k], dtype=float) for k in names))
+        for k, v in zip(names, vals):
+            setattr(self, f"_halo_{k}", v)
+        self.timings["halo"] += time.perf_counter() - t0
+
+    @property
+    def n_halo(self) -> int:
+        """Number of halo rows (copies of other ranks' particles) after the owned rows."""
+        return 0 if self._halo is None else self._halo.n_halo
+
+    def _cat(self, own: np.ndarray, halo: np.ndarray) -> np.ndarray:
+        """Owned rows followed by the halo rows."""
+        if self._halo is None or self._halo.n_halo == 0:
+            return own
+        return np.concatenate([own, halo])
+
+    def _agree(self, msg: str | None) -> None:
+        """Raise SimulationError(msg) on every rank if any rank has a message (that of the
+        lowest such rank): a failure on one rank never leaves another in a collective."""
+        if self.distributed and self._initialized:
+            if self.comm.allreduce(msg is not None, op=MPI.LOR):
+                msg = next(m for m in self.comm.allgather(msg) if m is not None)
+        if msg is not None:
+            raise SimulationError(msg)
 
     # ------------------------------------------------------------------------------------
     # ghosts and neighbour lists
     # ------------------------------------------------------------------------------------
     @property
     def n_ghosts(self) -> int:
-        """Number of ghost rows (symmetry mirrors) after the owned particles."""
+        """Number of ghost rows (symmetry mirrors) after the owned and halo rows."""
         return int(self._g_src.size)
 
-    def _build_ghosts(self) -> None:
+    def _build_ghosts(self, xs: np.ndarray, hs: np.ndarray) -> None:
+        """Mirror ghosts of the rows ``xs`` (owned + halo) with smoothing lengths ``hs``."""
         d = self.dim
         src = np.zeros(0, dtype=np.int64)
         A = np.zeros((0, d, d))
         b = np.zeros((0, d))
-        band = 2.0 * (1.0 + self.skin) * float(self.h.max()) * 1.0001
+        band = 2.0 * (1.0 + self.skin) * float(hs.max() if hs.size else 0.0) * 1.0001
         for p, nrm in self._planes:
             R = np.eye(d) - 2.0 * np.outer(nrm, nrm)
             off = (np.eye(d) - R) @ p
-            # candidates: owned particles and the ghosts made so far
-            xs_own = self.x
-            xs_g = np.einsum("gij,gj->gi", A, self.x[src]) + b if src.size else np.zeros((0, d))
-            dist_o = np.abs((xs_own - p) @ nrm)
+            # candidates: owned (and halo) particles and the ghosts made so far
+            xs_g = np.einsum("gij,gj->gi", A, xs[src]) + b if src.size else np.zeros((0, d))
+            dist_o = np.abs((xs - p) @ nrm)
             dist_g = np.abs((xs_g - p) @ nrm)
             so = np.flatnonzero(dist_o < band)
             sg = np.flatnonzero(dist_g < band)
@@ -478,43 +705,63 @@ class ParticleBody:
         return np.einsum("gij,gjk,glk->gil", A3, T[self._g_src], A3)
 
     def _all(self, x=None, v=None):
-        """Arrays of owned + ghost rows at positions ``x`` (default the current ones)."""
+        """Arrays of owned + halo + ghost rows at positions ``x`` (default the current
+        ones); the halo rows hold the values of the last :meth:`_refresh_halo`."""
         x = self.x if x is None else x
         v = self.v if v is None else v
+        cat = self._cat
+        xb, vb = cat(x, self._halo_x), cat(v, self._halo_v)
+        mb, rb = cat(self.m, self._halo_m), cat(self.state.rho, self._halo_rho)
+        hb, cb = cat(self.h, self._halo_h), cat(self.c, self._halo_c)
         if self._g_src.size == 0:
-            return x, v, self.m, self.state.rho, self.h, self.c
+            return xb, vb, mb, rb, hb, cb
         s = self._g_src
-        xa = np.concatenate([x, self._ghost_vectors(x, True)])
-        va = np.concatenate([v, self._ghost_vectors(v, False)])
-        return (xa, va, np.concatenate([self.m, self.m[s]]),
-                np.concatenate([self.state.rho, self.state.rho[s]]),
-                np.concatenate([self.h, self.h[s]]), np.concatenate([self.c, self.c[s]]))
+        xa = np.concatenate([xb, self._ghost_vectors(xb, True)])
+        va = np.concatenate([vb, self._ghost_vectors(vb, False)])
+        return (xa, va, np.concatenate([mb, mb[s]]), np.concatenate([rb, rb[s]]),
+                np.concatenate([hb, hb[s]]), np.concatenate([cb, cb[s]]))
 
     def _all_stress(self) -> np.ndarray:
+        sb = self._cat(self.state.stress, self._halo_stress)
         if self._g_src.size == 0:
-            return self.state.stress
+            return sb
         g = np.empty((self._g_src.size, 6))
-        K.ghost_stress(self.state.stress, self._g_src, self._g_A, self.dim, g)
-        return np.concatenate([self.state.stress, g])
+        K.ghost_stress(sb, self._g_src, self._g_A, self.dim, g)
+        return np.concatenate([sb, g])
 
     def _all_C(self) -> np.ndarray:
+        Cb = self._cat(self.C, self._halo_C)
         if self._g_src.size == 0:
-            return self.C
-        return np.concatenate([self.C, self._ghost_tensors(self.C)])
+            return Cb
+        return np.concatenate([Cb, self._ghost_tensors(Cb)])
 
     def _filter_active(self, nl: NeighbourList) -> NeighbourList:
-        if self.active.all():
+        act = self._cat(self.active, self._halo_active)
+        if act.all():
             return nl
-        act = np.concatenate([self.active, self.active[self._g_src]])
+        act = np.concatenate([act, act[self._g_src]])
         i, j = nl.pairs()
         keep = act[i] & act[j]
         cnt = np.bincount(i[keep], minlength=self.n_owned)
         return NeighbourList(np.concatenate([[0], np.cumsum(cnt)]).astype(np.int64),
                              np.ascontiguousarray(j[keep]))
 
+    def _search(self, xq, hq, xs, hs, support) -> NeighbourList:
+        if xq.shape[0] == 0:
+            return NeighbourList(np.zeros(1, dtype=np.int64), np.zeros(0, dtype=np.int32))
+        return neighbours(xq, hq, xs, hs, support=support, h_rule=self.h_rule, sort=False)
+
     def _build_tl_list(self) -> None:
-        """The fixed reference-configuration list of the total-Lagrangian form."""
-        nl = neighbours(self.X, self.h0, support=2.0, h_rule=self.h_rule, sort=False)
+        """The fixed reference-configuration list of the total-Lagrangian form (and, when
+        distributed, the halo over the reference positions, fixed for the run)."""
+        if self.distributed:
+            if self._halo is None:
+                self._build_halo(self.X, 2.0 * 1.0001)
+            else:  # deactivated particles: the same halo, new active flags
+                (self._halo_active,) = self._halo.exchange_any(self.active)
+        XA = self._cat(self.X, self._halo_X)
+        HA = self._cat(self.h0, self._halo_h0)
+        nl = self._search(self.X, self.h0, XA, HA, 2.0)
         self.nlist = self._filter_active(nl)
         self.n_builds += 1
 
@@ -525,31 +772,53 @@ class ParticleBody:
         thread)."""
         return not self.corrected and self.pair_mode != "gather"
 
-    def _ensure_neighbours(self, x: np.ndarray) -> None:
-        """Build the Verlet neighbour list at ``x`` unless the last one is still valid."""
+    def _positions(self, half_dt: float) -> np.ndarray:
+        return self.x - half_dt * self.v if half_dt > 0.0 else self.x
+
+    def _ensure_neighbours(self, half_dt: float = 0.0, allow_migration: bool = False) -> None:
+        """Build the Verlet neighbour list at ``x - half_dt v`` unless the last one is still
+        valid (on every rank: collective when distributed). With ``allow_migration`` the
+        particles that left their rank's box move first (only in :meth:`update_state`, so
+        the owned rows stay the same from :meth:`compute_forces` to :meth:`advance`)."""
         if self.formulation == "total_lagrangian":
-            if self.nlist is None:
+            need = self.nlist is None
+            if self.distributed:
+                need = self.comm.allreduce(need, op=MPI.LOR)
+            if need:
                 self._build_tl_list()
             return
-        if self.nlist is not None:
+        x = self._positions(half_dt)
+        need = self.nlist is None
+        if not need and self.n_owned:
             # valid while every particle moved less than skin/2 of its h at the build and
             # no h grew by more than skin/2: then every pair within 2 h_ij now was within
             # 2 h_ij (1 + skin) at the build
-            disp2 = ((x - self._x_build) ** 2).sum(axis=1) / self._h_build ** 2
             hgrow = float((self.h / self._h_build).max())
-            if disp2.max() <= (0.5 * self.skin) ** 2 and hgrow <= 1.0 + 0.5 * self.skin:
-                return
+            need = hgrow > 1.0 + 0.5 * self.skin
+            # a distributed body migrates only here, in update_state: rebuild here too if
+            # the list would not hold at x^n either (compute_forces), so that the
+            # rebuilds (and migrations) are not all left to compute_forces
+            for y in ((x, self.x) if allow_migration else (x,)):
+                disp2 = ((y - self._x_build) ** 2).sum(axis=1) / self._h_build ** 2
+                need = need or disp2.max() > (0.5 * self.skin) ** 2
+        if self.distributed:
+            need = self.comm.allreduce(bool(need), op=MPI.LOR)
+        if not need:
+            return
         self._check_state_finite(x.sum(axis=1), "position")
         t0 = time.perf_counter()
+        if self.distributed:
+            if allow_migration and self._redistribute(x):
+                x = self._positions(half_dt)
+            self._build_halo(x, 2.0 * (1.0 + self.skin) * 1.0001)
         self._x_build = x.copy()
         self._h_build = self.h.copy()
-        saved = self.x
-        self.x = x
-        self._build_ghosts()
-        self.x = saved
+        xb = self._cat(x, self._halo_x)
+        hb = self._cat(self.h, self._halo_h)
+        self._build_ghosts(xb, hb)
         xa, _, _, _, ha, _ = self._all(x)
-        nl = neighbours(xa[: self.n_owned], ha[: self.n_owned], xa, ha,
-                        support=2.0 * (1.0 + self.skin), h_rule=self.h_rule, sort=False)
+        nl = self._search(xa[: self.n_owned], ha[: self.n_owned], xa, ha,
+                          2.0 * (1.0 + self.skin))
         self.nlist = self._filter_active(nl)
         self.n_builds += 1
         self.timings["neighbours"] += time.perf_counter() - t0
@@ -563,41 +832,51 @@ class ParticleBody:
         Velocity gradient (Eq. 2.152) at ``x^(n-1/2) = x^n - dt/2 v^(n-1/2)``, density
         ``rho^n`` (continuity, Eq. 2.114, or summation at ``x^n``, Eq. 2.113), and the
         material's stress update over ``dt`` (s; 0 on the first step, which only evaluates
-        the initial stress).
+        the initial stress). A distributed body migrates the particles that left their
+        rank's box here, at a neighbour-list rebuild (collective).
         """
         self.initialize(self.t)
         t0 = time.perf_counter()
-        nb0 = self.timings["neighbours"]
+        nb0 = self.timings["neighbours"] + self.timings["halo"]
         dt = float(dt)
-        n, d = self.n_owned, self.dim
+        d = self.dim
         if self.formulation == "total_lagrangian":
-            self._ensure_neighbours(self.x)
+            self._ensure_neighbours()
+            n = self.n_owned
             nl = self.nlist
-            V0 = self.m / self.rho0
             x_half = self.x - 0.5 * dt * self.v
+            self._refresh_halo(xh=x_half, v=self.v, x=self.x)
+            xh_a = self._cat(x_half, getattr(self, "_halo_xh", None))
+            v_a = self._cat(self.v, self._halo_v)
+            x_a = self._cat(self.x, self._halo_x)
+            XA = self._cat(self.X, self._halo_X)
+            h0a = self._cat(self.h0, self._halo_h0)
+            V0 = self._cat(self.m, self._halo_m) / self._cat(self.rho0, self._halo_rho0)
             Fh = np.empty((n, 3, 3))
             Fdot = np.empty((n, 3, 3))
             args = (nl.offsets, nl.indices, n, d, self._kind, self._hrule, self.corrected,
-                    self.C)
-            K.tl_gradient_tensor(self.X, x_half, V0, self.h0, *args, Fh, True)
-            K.tl_gradient_tensor(self.X, self.v, V0, self.h0, *args, Fdot, False)
-            K.tl_gradient_tensor(self.X, self.x, V0, self.h0, *args, self.F, True)
+                    self._cat(self.C, self._halo_C))
+            K.tl_gradient_tensor(XA, xh_a, V0, h0a, *args, Fh, True)
+            K.tl_gradient_tensor(XA, v_a, V0, h0a, *args, Fdot, False)
+            K.tl_gradient_tensor(XA, x_a, V0, h0a, *args, self.F, True)
             if not self.active.all():
                 Fh[~self.active] = np.eye(3)
                 self.F[~self.active] = np.eye(3)
             K.tl_velocity_gradient(Fh, Fdot, n, self.L)
             J = np.linalg.det(self.F)
             self._check_state_finite(J, "det F")
-            if np.any(J <= 0.0):
-                i = int(np.flatnonzero(J <= 0.0)[0])
-                raise SimulationError(f"body {self.name!r}: particle {i} has det F = "
-                                          f"{J[i]:.3e} <= 0 at step {self.step}, "
-                                          f"t = {self.t:.6e} s")
+            bad = np.flatnonzero(J <= 0.0)
+            self._agree(None if bad.size == 0 else
+                        f"body {self.name!r}: particle {self.gid[bad[0]]} has det F = "
+                        f"{J[bad[0]]:.3e} <= 0 at step {self.step}, t = {self.t:.6e} s")
             self.state.rho[:] = self.rho0 / J
         else:
-            x_half = self.x - 0.5 * dt * self.v if dt > 0.0 else self.x
-            self._ensure_neighbours(x_half)
+            hd = 0.5 * dt
+            self._ensure_neighbours(hd, allow_migration=self.distributed)
+            n = self.n_owned
+            x_half = self.x - hd * self.v if dt > 0.0 else self.x
             nl = self.nlist
+            self._refresh_halo(x=x_half, v=self.v, rho=self.state.rho, h=self.h)
             xa, va, ma, ra, ha, _ = self._all(x_half)
             if self.corrected:
                 K.correction_matrices(xa, ma, ra, ha, nl.offsets, nl.indices, n, d,
@@ -613,19 +892,20 @@ class ParticleBody:
             if self.density_method == "continuity":
                 self.state.rho += dt * drho
             else:
-                self._ensure_neighbours(self.x)
+                self._ensure_neighbours()
                 nl = self.nlist
+                self._refresh_halo(x=self.x)
                 xa, _, ma, ra, ha, _ = self._all()
                 rho_new = np.empty(n)
                 K.summation_density(xa, ma, ra, ha, nl.offsets, nl.indices, n, d, self._kind,
                                     self._hrule, self.shepard, rho_new)
                 self.state.rho[:] = rho_new
             self._check_state_finite(self.state.rho, "density")
-            if np.any(self.state.rho <= 0.0):
-                i = int(np.flatnonzero(self.state.rho <= 0.0)[0])
-                raise SimulationError(f"body {self.name!r}: particle {i} has density "
-                                          f"{self.state.rho[i]:.3e} <= 0 at step "
-                                          f"{self.step}, t = {self.t:.6e} s")
+            bad = np.flatnonzero(self.state.rho <= 0.0)
+            self._agree(None if bad.size == 0 else
+                        f"body {self.name!r}: particle {self.gid[bad[0]]} has density "
+                        f"{self.state.rho[bad[0]]:.3e} <= 0 at step {self.step}, "
+                        f"t = {self.t:.6e} s")
             if self.variable_h:
                 self.h[:] = self.h0 * (self.rho0 / self.state.rho) ** (1.0 / d)
         split_done = self.formulation == "updated" and self._pairs_once()
@@ -636,34 +916,47 @@ class ParticleBody:
             K.split_velocity_gradient(self.L, n, self.D, self.W)
         self.c[:] = self.material.update(self.state, self.D, self.W, dt)
         self._check_state_finite(self.state.stress.sum(axis=1), "stress")
-        # the neighbour search inside this call is counted apart
+        # the neighbour search and the halo exchanges inside this call are counted apart
         self.timings["density"] += (time.perf_counter() - t0
-                                    - (self.timings["neighbours"] - nb0))
+                                    - (self.timings["neighbours"] + self.timings["halo"]
+                                       - nb0))
 
     def compute_forces(self, t: float) -> None:
         """Internal (Eq. 2.144 or 8.18, with artificial viscosity) plus gravity forces at
-        ``x^n``, N, into :attr:`force` (owned rows)."""
-        n, d = self.n_owned, self.dim
+        ``x^n``, N, into :attr:`force` (owned rows; collective when distributed)."""
+        d = self.dim
         if self.formulation == "total_lagrangian":
-            self._ensure_neighbours(self.x)
+            self._ensure_neighbours()
             t0 = time.perf_counter()
+            h0 = self.timings["halo"]
+            n = self.n_owned
             nl = self.nlist
             P = np.empty((n, 3, 3))
             J = np.empty(n)
             K.tl_nominal_stress(self.F, self.state.stress, n, P, J)
-            K.tl_momentum(self.X, self.x, self.v, self.m, self.rho0, self.h0, self.state.rho,
-                          self.c, P, nl.offsets, nl.indices, n, d, self._kind, self._hrule,
-                          self.alpha, self.beta, self.corrected, self.C, self.force,
-                          self.dedt_visc)
+            self._refresh_halo(x=self.x, v=self.v, rho=self.state.rho, c=self.c, P=P)
+            cat = self._cat
+            K.tl_momentum(cat(self.X, self._halo_X), cat(self.x, self._halo_x),
+                          cat(self.v, self._halo_v), cat(self.m, self._halo_m),
+                          cat(self.rho0, self._halo_rho0), cat(self.h0, self._halo_h0),
+                          cat(self.state.rho, self._halo_rho), cat(self.c, self._halo_c),
+                          cat(P, self._halo_P), nl.offsets, nl.indices, n, d, self._kind,
+                          self._hrule, self.alpha, self.beta, self.corrected,
+                          cat(self.C, self._halo_C), self.force, self.dedt_visc)
         else:
-            self._ensure_neighbours(self.x)
+            self._ensure_neighbours()
             t0 = time.perf_counter()
+            h0 = self.timings["halo"]
+            n = self.n_owned
             nl = self.nlist
+            self._refresh_halo(x=self.x, v=self.v, rho=self.state.rho, h=self.h, c=self.c,
+                               stress=self.state.stress)
             xa, va, ma, ra, ha, ca = self._all()
             Ca = self.C
             if self.corrected:
                 K.correction_matrices(xa, ma, ra, ha, nl.offsets, nl.indices, n, d,
                                       self._kind, self._hrule, self.C)
+                self._refresh_halo(C=self.C)
                 Ca = self._all_C()
             if self._pairs_once():
                 K.momentum_pairs(xa, va, ma, ra, ha, ca, self._all_stress(), nl.offsets,
@@ -679,18 +972,22 @@ class ParticleBody:
         if not self.active.all():
             self.force[~self.active] = 0.0
             self.dedt_visc[~self.active] = 0.0
-        self.timings["forces"] += time.perf_counter() - t0
+        self.timings["forces"] += time.perf_counter() - t0 - (self.timings["halo"] - h0)
 
     def critical_dt(self) -> float:
         """``min_i courant h_i/(c_i + |v_i|)`` (and ``0.25 sqrt(h/|a|)``), s, before the
         Simulation's ``dt_scale`` (collective MIN over ``comm``)."""
-        dt = K.critical_dt(self.h, self.c, self.v, self.a, self.n_owned, self.dim, self.courant)
+        dt = np.inf
+        if self.n_owned:
+            dt = K.critical_dt(self.h, self.c, self.v, self.a, self.n_owned, self.dim,
+                               self.courant)
         return self.comm.allreduce(float(dt), op=MPI.MIN)
 
     def advance(self, dt_n: float, dt_next: float, t: float) -> None:
         """``a = f/m``, ``v^(n+1/2) = v^(n-1/2) + dt_n a``, prescribed velocities, XSPH and
         ``x^(n+1) = x^n + dt_next v^(n+1/2)`` (theory.md section 3, steps 5-8)."""
         t0 = time.perf_counter()
+        h0 = self.timings["halo"]
         self.a[:] = self.force / self.m[:, None]
         if self.damping > 0.0 and (self.damping_until is None or t < self.damping_until):
             # semi-implicit damping: v <- (v + dt a) / (1 + dt c_d)
@@ -708,6 +1005,7 @@ class ParticleBody:
         vx = self.v
         if self.xsph > 0.0 and self.formulation == "updated":
             nl = self.nlist
+            self._refresh_halo(v=self.v)
             xa, va, ma, ra, ha, _ = self._all()
             dv = np.empty_like(self.v)
             K.xsph(xa, va, ma, ra, ha, nl.offsets, nl.indices, self.n_owned, self.dim,
@@ -720,54 +1018,144 @@ class ParticleBody:
         self.state.e += dt_n * self.dedt_visc
         self.viscous_work += dt_n * float(np.dot(self.m, self.dedt_visc))
         self.step += 1
-        self.timings["integration"] += time.perf_counter() - t0
+        self.timings["integration"] += time.perf_counter() - t0 - (self.timings["halo"] - h0)
 
     def energies(self) -> dict[str, float]:
         """Energies, J: ``kinetic`` (with ``v^(n+1/2)``), ``internal`` (``sum m e``,
         including the artificial-viscosity heat), ``external_work`` (gravity),
         ``viscous_work`` (the heat made by the artificial viscosity, part of internal),
-        ``damping_work`` (the energy removed by the velocity damping, if any)."""
-        return {"kinetic": 0.5 * float(np.sum(self.m[:, None] * self.v ** 2)),
-                "internal": float(np.dot(self.m, self.state.e)),
-                "external_work": self.external_work,
-                "viscous_work": self.viscous_work,
-                "damping_work": self.damping_work}
+        ``damping_work`` (the energy removed by the velocity damping, if any); sums over
+        all ranks (collective when distributed)."""
+        loc = np.array([0.5 * float(np.sum(self.m[:, None] * self.v ** 2)),
+                        float(np.dot(self.m, self.state.e)), self.external_work,
+                        self.viscous_work, self.damping_work])
+        if self.distributed and self._initialized:
+            self.comm.Allreduce(MPI.IN_PLACE, loc, op=MPI.SUM)
+        keys = ("kinetic", "internal", "external_work", "viscous_work", "damping_work")
+        return {k: float(v) for k, v in zip(keys, loc)}
 
     def check_forces(self, step: int, t: float) -> None:
-        """Raise SimulationError for a non-finite force or a particle outside the domain."""
+        """Raise SimulationError for a non-finite force or a particle outside the domain
+        (on every rank, naming the particle by its global id)."""
         ok = np.isfinite(self.force).all(axis=1)
+        msg = None
         if not ok.all():
             i = int(np.flatnonzero(~ok)[0])
-            raise SimulationError(f"body {self.name!r}: particle {i} has a non-finite "
-                                      f"force {self.force[i]} at step {step}, t = {t:.6e} s")
+            msg = (f"body {self.name!r}: particle {self.gid[i]} has a non-finite "
+                   f"force {self.force[i]} at step {step}, t = {t:.6e} s")
+        self._agree(msg)
         if self.domain is not None:
             self._check_domain(step, t)
 
     def _check_domain(self, step, t, error=None) -> None:
         lo, hi = self.domain
         out = np.any((self.x < lo) | (self.x > hi), axis=1)
+        msg = None
         if out.any():
             i = int(np.flatnonzero(out)[0])
-            err = error or SimulationError
-            raise err(f"body {self.name!r}: particle {i} at {self.x[i]} left the domain "
-                      f"[{lo}, {hi}] at step {step}, t = {t:.6e} s")
+            msg = (f"body {self.name!r}: particle {self.gid[i]} at {self.x[i]} left the "
+                   f"domain [{lo}, {hi}] at step {step}, t = {t:.6e} s")
+        if error is not None:
+            if msg is not None:
+                raise error(msg)
+            return
+        self._agree(msg)
 
     def _check_state_finite(self, a, what) -> None:
         ok = np.isfinite(a)
+        msg = None
         if not ok.all():
             i = int(np.flatnonzero(~ok)[0])
-            raise SimulationError(f"body {self.name!r}: particle {i} has a non-finite "
-                                      f"{what} at step {self.step}, t = {self.t:.6e} s")
+            msg = (f"body {self.name!r}: particle {self.gid[i]} has a non-finite "
+                   f"{what} at step {self.step}, t = {self.t:.6e} s")
+        self._agree(msg)
 
     def _apply_prescribed(self, t: float) -> None:
-        for idx, val, until in self._prescribed:
+        for k, val, until in self._prescribed:
             if until is not None and t > until:
                 continue
             free = np.isnan(val)
             if free.all():
                 continue
             cols = np.flatnonzero(~free)
+            idx = np.flatnonzero(self._pmask[:, k])
             self.v[np.ix_(idx, cols)] = val[cols]
+
+    # ------------------------------------------------------------------------------------
+    # checkpoints (fenics_sph.io.checkpoint)
+    # ------------------------------------------------------------------------------------
+    def get_state(self) -> dict:
+        """Everything the next step depends on, this rank's part (for checkpoints): every
+        array and plain scalar attribute (the owned rows, the halo copies and the ghost
+        maps), the material state, the neighbour list and the halo plan."""
+        d: dict = {"attr": {}, "state": {}}
+        sc: dict = {}
+        none_attrs = []
+        for k, v in vars(self).items():
+            if isinstance(v, np.ndarray):
+                d["attr"][k] = np.array(v, copy=True)
+            elif isinstance(v, (bool, int, float, np.bool_, np.integer, np.floating)):
+                sc[k] = v
+            elif v is None:
+                none_attrs.append(k)
+        for k in self.state.__slots__:
+            d["state"][k] = np.array(getattr(self.state, k), copy=True)
+        sc["has_nlist"] = self.nlist is not None
+        sc["none_attrs"] = none_attrs
+        if self.nlist is not None:
+            d["nlist"] = {"offsets": np.array(self.nlist.offsets, copy=True),
+                          "indices": np.array(self.nlist.indices, copy=True)}
+        sc["has_halo"] = self._halo is not None
+        if self._halo is not None:
+            d["halo"] = self._halo.to_arrays()
+        d["scalars"] = {"attrs": sc}
+        return d
+
+    def set_state(self, d: dict) -> None:
+        """Restore :meth:`get_state` output (same number of ranks; after
+        :meth:`initialize`). The owned rows are replaced by the checkpoint's."""
+        sc = d["scalars"]["attrs"]
+        if bool(sc.get("distributed", False)) != self.distributed:
+            raise ValueError(f"the checkpoint's body has distributed="
+                             f"{bool(sc.get('distributed', False))}, this one "
+                             f"distributed={self.distributed}")
+        attrs = d.get("attr", {})
+        n = attrs["x"].shape[0] if "x" in attrs else self.n_owned
+        for k in ("x", "v", "m"):
+            if k in attrs and attrs[k].shape[1:] != getattr(self, k).shape[1:]:
+                raise ValueError(f"checkpoint array {k!r} has shape {attrs[k].shape}, the "
+                                 f"body {getattr(self, k).shape} (another body?)")
+        if not self.distributed and n != self.n_owned:
+            raise ValueError(f"checkpoint array 'x' has {n} particles, the body "
+                             f"{self.n_owned} (another body?)")
+        for k, arr in attrs.items():
+            setattr(self, k, np.array(arr, copy=True))
+        st = type(self.state).__new__(type(self.state))
+        for k in self.state.__slots__:
+            arr = d["state"][k]
+            cur = getattr(self.state, k)
+            if arr.shape[0] != n or arr.shape[1:] != cur.shape[1:]:
+                raise ValueError(f"checkpoint state {k!r} has shape {arr.shape}, the body "
+                                 f"({n},) + {cur.shape[1:]} (another body?)")
+            setattr(st, k, np.array(arr, copy=True))
+        self.state = st
+        for k, v in sc.items():
+            if k not in ("has_nlist", "none_attrs", "has_halo"):
+                setattr(self, k, v)
+        for k in sc.get("none_attrs", []):
+            if k not in ("nlist", "_halo", "_rcb"):
+                setattr(self, k, None)
+        self.nlist = None
+        if sc.get("has_nlist"):
+            self.nlist = NeighbourList(np.array(d["nlist"]["offsets"], copy=True),
+                                       np.array(d["nlist"]["indices"], copy=True))
+        self._halo = None
+        if sc.get("has_halo"):
+            hp = d["halo"]
+            self._halo = HaloPlan(self.comm, hp["send_idx"], hp["send_counts"],
+                                  hp["recv_counts"])
+        self._rcb = (RCB.from_array(self.comm.size, self._rcb_nodes)
+                     if self._rcb_nodes.size else None)
 
     # ------------------------------------------------------------------------------------
     # convenience
@@ -808,8 +1196,12 @@ class ParticleBody:
         return self.state.e
 
     def momentum(self) -> np.ndarray:
-        """Total linear momentum ``sum m v``, kg m/s."""
-        return (self.m[:, None] * self.v).sum(axis=0)
+        """Total linear momentum ``sum m v``, kg m/s (over all ranks; collective when
+        distributed)."""
+        p = (self.m[:, None] * self.v).sum(axis=0)
+        if self.distributed and self._initialized:
+            self.comm.Allreduce(MPI.IN_PLACE, p, op=MPI.SUM)
+        return p
 
     def __len__(self) -> int:
         return self.n_owned
