@@ -10,6 +10,8 @@
 # written into the clone. Then, inside the chroot:
 #   python -m pytest -q tests                                  (serial suite)
 #   mpirun -n 2 --oversubscribe python -m pytest -q -m mpi tests  (MPI tests)
+#   mpirun -n 3 --oversubscribe python -m pytest -q -m "mpi3 and not slow" tests
+#                                                    (the particle MPI tests on 3 ranks)
 # Exits non-zero if either fails. Everything mounted is unmounted on exit, also on failure.
 #
 # Environment:
@@ -20,7 +22,7 @@
 #   FENICS_SPH_TEST_CASE_TIMEOUT  seconds for one test (pytest-timeout; default 300): a rank
 #                              left waiting in a collective fails fast instead of hanging
 #   FENICS_SPH_PYTEST_ARGS     extra arguments for both pytest runs (e.g. "-x -k foo")
-#   FENICS_SPH_SKIP_MPI        1: skip the mpirun run
+#   FENICS_SPH_SKIP_MPI        1: skip the mpirun runs (2 and 3 ranks)
 # Docs: docs/ci.md
 set -euo pipefail
 
@@ -262,7 +264,7 @@ run_tests() {  # run_tests NAME CMD... (called with &: exec makes $! the timeout
 }
 
 CHROOT_BIN=$(command -v chroot)
-RC_SERIAL=0; RC_MPI=0
+RC_SERIAL=0; RC_MPI=0; RC_MPI3=0
 phase_start "pytest serial (dolfinx 0.9)"
 run_tests serial python -m pytest -q --timeout="$CASE_TIMEOUT" tests "${EXTRA_ARGS[@]}" &
 CHILD=$!; wait "$CHILD" || RC_SERIAL=$?; CHILD=
@@ -280,8 +282,16 @@ else
         log "MPI run: no mpi-marked tests collected (pytest exit 5): counted as success"
         RC_MPI=0
     fi
+    phase_start "pytest mpirun -n 3 (dolfinx 0.9)"
+    run_tests mpi3 mpirun -n 3 --oversubscribe python -m pytest -q -m "mpi3 and not slow" --timeout="$CASE_TIMEOUT" tests "${EXTRA_ARGS[@]}" &
+    CHILD=$!; wait "$CHILD" || RC_MPI3=$?; CHILD=
+    phase_end
+    if [ $RC_MPI3 = 5 ]; then
+        log "MPI run on 3 ranks: no mpi3-marked tests collected (pytest exit 5): counted as success"
+        RC_MPI3=0
+    fi
 fi
 
-log "result: serial exit $RC_SERIAL, MPI exit $RC_MPI"
-[ $RC_SERIAL = 0 ] && [ $RC_MPI = 0 ] || exit 1
+log "result: serial exit $RC_SERIAL, MPI exit $RC_MPI, MPI (3 ranks) exit $RC_MPI3"
+[ $RC_SERIAL = 0 ] && [ $RC_MPI = 0 ] && [ $RC_MPI3 = 0 ] || exit 1
 log "dolfinx 0.9 suite passed"

@@ -3,24 +3,31 @@
 A distributed body (the default when ``comm.size > 1``) must give the serial run's
 positions and velocities: every test runs the same case on ``MPI.COMM_WORLD`` and, on every
 rank, on ``MPI.COMM_SELF`` (the serial reference), and compares by global id. Run under
-``mpirun -n 2`` (marker ``mpi``) and ``mpirun -n 3`` (marker ``mpi3``); serially the
-distributed and the reference run are the same code path and the tests check little more
-than that they run.
+``mpirun -n 2`` (marker ``mpi``, all of them) and ``mpirun -n 3`` (marker ``mpi3``, the
+core cases); serially the distributed and the reference run would be the same code path,
+so the comparisons are skipped.
 """
 
 import logging
+from pathlib import Path
 
+import h5py
 import numpy as np
 import pytest
 from mpi4py import MPI
 
 import fenics_sph.materials as fm
+import fenics_sph.io as fio
 from fenics_sph.errors import SimulationError
 from fenics_sph.particles import ParticleBody
 from fenics_sph.simulation import Simulation
 
 WORLD = MPI.COMM_WORLD
-pytestmark = [pytest.mark.mpi, pytest.mark.mpi3]
+pytestmark = pytest.mark.mpi
+mpi3 = pytest.mark.mpi3      # also run on 3 ranks by scripts/test.sh (keep those short)
+# the serial==parallel comparisons need ranks (serially both runs are the same path)
+parallel_only = pytest.mark.skipif(WORLD.size == 1, reason="compares a run on several "
+                                   "ranks with the serial run")
 
 
 def water(rho0=1000.0, c0=20.0):
@@ -58,7 +65,7 @@ def assert_same_as_serial(body, ref, tol=1e-10):
 # ---------------------------------------------------------------------------------------
 # cases
 # ---------------------------------------------------------------------------------------
-def dam_break(comm, steps=300, **kw):
+def dam_break(comm, steps=250, **kw):
     """A water column (0.1 x 0.2 m, dp = 1 cm) collapsing under gravity in a tank of
     symmetry planes (floor, left wall, right wall at 0.3 m)."""
     body = ParticleBody.box([0, 0], [0.1, 0.2], 0.01, material=water(), gravity=[0, -9.81],
@@ -79,6 +86,8 @@ def run_both(case, **kw):
     return body, ref
 
 
+@mpi3
+@parallel_only
 def test_dam_break_matches_serial_and_migrates():
     body, ref = run_both(dam_break)
     assert_same_as_serial(body, ref)
@@ -97,7 +106,7 @@ def test_dam_break_matches_serial_and_migrates():
     np.testing.assert_allclose(body.momentum(), ref.momentum(), rtol=1e-9)
 
 
-def elastic_plate(comm, steps=250, **kw):
+def elastic_plate(comm, steps=200, **kw):
     """A steel plate 0.1 x 0.04 m (dp = 4 mm) with its left edge moved at 5 m/s: an
     elastic wave runs through it."""
     body = ParticleBody.box([0, 0], [0.1, 0.04], 0.004, material=steel(), comm=comm,
@@ -108,13 +117,13 @@ def elastic_plate(comm, steps=250, **kw):
     return body, sim
 
 
+@parallel_only
 @pytest.mark.parametrize("opts", [
-    {},
-    {"corrected": True},
-    {"density_method": "summation", "shepard": True},
-    {"xsph": 0.5, "variable_h": True},
+    pytest.param({}, marks=mpi3),
+    {"corrected": True, "xsph": 0.5},
+    {"density_method": "summation", "shepard": True, "variable_h": True},
     {"damping": 2000.0, "kernel": "wendland", "h_rule": "max"},
-], ids=["plain", "corrected", "summation", "xsph-varh", "damping"])
+], ids=["plain", "corrected-xsph", "summation-varh", "damping"])
 def test_elastic_plate_matches_serial(opts):
     body, ref = run_both(elastic_plate, **opts)
     assert_same_as_serial(body, ref)
@@ -122,6 +131,8 @@ def test_elastic_plate_matches_serial(opts):
     assert rel(s, ref.stress) < 1e-9
 
 
+@mpi3
+@parallel_only
 def test_total_lagrangian_bar_matches_serial():
     def bar(comm, steps=300):
         b = ParticleBody.box([0.0], [0.2], 0.002, material=steel(), comm=comm,
@@ -140,6 +151,8 @@ def test_total_lagrangian_bar_matches_serial():
         assert body.n_halo > 0
 
 
+@mpi3
+@parallel_only
 def test_isolated_system_conserves_momentum():
     """Two colliding water blocks, no gravity, no walls: the total momentum over all ranks
     stays at its initial value to round-off."""
@@ -171,6 +184,8 @@ def translating_block(comm, steps=250, **kw):
     return b, sim
 
 
+@mpi3
+@parallel_only
 def test_particles_leave_a_rank_and_all_start_on_one_rank():
     # boxes fixed for the run (no re-bisection): the first rank's box empties
     body, ref = run_both(translating_block, imbalance=1e9)
@@ -180,18 +195,21 @@ def test_particles_leave_a_rank_and_all_start_on_one_rank():
         assert counts[0] == 0, counts        # everything left rank 0's box
     # all particles start on rank 0; a large imbalance keeps them there
     n = 200
-    body, ref = run_both(translating_block, imbalance=1e9, owner_rank=np.zeros(n, int))
+    body, ref = run_both(translating_block, imbalance=1e9, owner_rank=np.zeros(n, int),
+                         steps=80)
     assert_same_as_serial(body, ref)
     counts = WORLD.allgather(body.n_owned)
     assert counts[0] == n and sum(counts) == n
     # the default imbalance bisects at the first rebuild
-    body, ref = run_both(translating_block, owner_rank=np.zeros(n, int))
+    body, ref = run_both(translating_block, owner_rank=np.zeros(n, int), steps=80)
     assert_same_as_serial(body, ref)
     counts = WORLD.allgather(body.n_owned)
     if WORLD.size > 1:
         assert max(counts) < n and body.n_rebalances >= 1
 
 
+@mpi3
+@parallel_only
 def test_more_ranks_than_particles(caplog):
     n = max(WORLD.size - 1, 1)
 
@@ -209,6 +227,8 @@ def test_more_ranks_than_particles(caplog):
         assert "ranks own none" in caplog.text
 
 
+@mpi3
+@parallel_only
 def test_halo_wider_than_a_box():
     """h = 4 dp on a 20-particle-wide strip: on 3 ranks every box is narrower than the
     support, so a rank takes halo particles from every other rank, not just its
@@ -227,6 +247,8 @@ def test_halo_wider_than_a_box():
         assert senders == WORLD.size - 1
 
 
+@mpi3
+@parallel_only
 def test_failure_on_one_rank_is_raised_on_every_rank():
     """A particle leaving the domain is owned by one rank only: every rank raises the
     same SimulationError as the serial run, naming the particle by its global id."""
@@ -245,6 +267,7 @@ def test_failure_on_one_rank_is_raised_on_every_rank():
     assert WORLD.allgather(msg) == [msg] * WORLD.size
 
 
+@parallel_only
 def test_deactivation_in_parallel():
     def case(comm, steps=150):
         b = ParticleBody.box([0, 0], [0.1, 0.1], 0.01, material=water(), comm=comm,
@@ -283,3 +306,41 @@ def test_replicated_option_agrees_across_ranks():
     xs = comm.allgather(body.x.copy())
     for x in xs[1:]:
         assert np.array_equal(x, xs[0])
+
+
+@parallel_only
+def test_output_and_probe_match_serial(tmp_path_factory):
+    """XDMF output of a distributed body: one file for all ranks, every particle once,
+    equal to the serial file's rows by gid; a velocity probe follows its particle."""
+    root = Path(WORLD.bcast(str(tmp_path_factory.mktemp("pmpi")) if WORLD.rank == 0
+                            else None))
+
+    def case(comm, out):
+        body = ParticleBody.box([0, 0], [0.1, 0.2], 0.01, material=water(),
+                                gravity=[0, -9.81], comm=comm, name="w")
+        body.symmetry_plane([0.0, 0.0], [0.0, 1.0])
+        body.symmetry_plane([0.0, 0.0], [1.0, 0.0])
+        sim = Simulation([body])
+        sim.output(fio.XDMF(out / "o", every=4e-3))
+        probe = fio.Probe(body, (0.095, 0.195), "velocity")
+        sim.history(probe)
+        sim.run(1.0, max_steps=200)
+        sim.close()
+        return body, probe
+    body, probe = case(WORLD, root)
+    ref, rprobe = case(MPI.COMM_SELF, root / f"serial{WORLD.rank}")
+    assert body.n_migrations > 0
+    np.testing.assert_allclose(probe.values, rprobe.values, rtol=1e-10, atol=1e-12)
+    WORLD.barrier()
+    with h5py.File(root / "o_w.h5", "r") as f, \
+            h5py.File(root / f"serial{WORLD.rank}" / "o_w.h5", "r") as g:
+        steps = sorted(k for k in f if k.startswith("Step"))
+        assert steps == sorted(k for k in g if k.startswith("Step")) and len(steps) > 2
+        for k in steps:
+            gid = f[k]["gid"][...]
+            order = np.argsort(gid)
+            assert np.array_equal(gid[order], np.arange(ref.n_owned))
+            assert np.array_equal(g[k]["gid"][...], np.arange(ref.n_owned))
+            for name in ("position", "velocity", "density", "pressure"):
+                a, b = f[k][name][...][order], g[k][name][...]
+                assert np.abs(a - b).max() <= 1e-10 * max(np.abs(b).max(), 1e-30), name

@@ -273,6 +273,7 @@ class ParticleBody:
         #: global particle ids (int64) of the owned rows: the index in the input arrays
         self.gid = np.arange(n, dtype=np.int64)
         self._pmask = np.zeros((n, 0), dtype=bool)  # prescribed-velocity group members
+        self._valid_at_xn = False   # the list was checked at x^n in this update_state
         # the halo (distributed bodies): static copies, then values of the last exchange
         self._halo: HaloPlan | None = None
         self._rcb: RCB | None = None
@@ -607,8 +608,10 @@ class ParticleBody:
     def _reset_halo_values(self, nh: int) -> None:
         d = self.dim
         for k, w in _HALO_FIELDS.items():
-            w = d if w == "d" else w
-            shape = (nh, 3, 3) if k in ("C", "P") else ((nh,) if w == 1 else (nh, w))
+            if w == "d":
+                shape = (nh, d)
+            else:
+                shape = (nh, 3, 3) if k in ("C", "P") else ((nh,) if w == 1 else (nh, w))
             setattr(self, f"_halo_{k}", np.zeros(shape))
         if "C" in _HALO_FIELDS:
             self._halo_C[:] = np.eye(3)
@@ -787,6 +790,9 @@ class ParticleBody:
             if need:
                 self._build_tl_list()
             return
+        if not allow_migration and self._valid_at_xn and half_dt == 0.0:
+            return     # update_state checked the list at x^n (and h has not changed)
+        self._valid_at_xn = False
         x = self._positions(half_dt)
         need = self.nlist is None
         if not need and self.n_owned:
@@ -804,6 +810,8 @@ class ParticleBody:
         if self.distributed:
             need = self.comm.allreduce(bool(need), op=MPI.LOR)
         if not need:
+            # checked at x^n too: compute_forces needs no check of its own unless h changes
+            self._valid_at_xn = allow_migration and not self.variable_h
             return
         self._check_state_finite(x.sum(axis=1), "position")
         t0 = time.perf_counter()
@@ -894,18 +902,20 @@ class ParticleBody:
             else:
                 self._ensure_neighbours()
                 nl = self.nlist
-                self._refresh_halo(x=self.x)
+                # (a rebuild just now resets the halo values: send all the sum needs)
+                self._refresh_halo(x=self.x, rho=self.state.rho, h=self.h)
                 xa, _, ma, ra, ha, _ = self._all()
                 rho_new = np.empty(n)
                 K.summation_density(xa, ma, ra, ha, nl.offsets, nl.indices, n, d, self._kind,
                                     self._hrule, self.shepard, rho_new)
                 self.state.rho[:] = rho_new
-            self._check_state_finite(self.state.rho, "density")
+            msg = self._finite_message(self.state.rho, "density")
             bad = np.flatnonzero(self.state.rho <= 0.0)
-            self._agree(None if bad.size == 0 else
-                        f"body {self.name!r}: particle {self.gid[bad[0]]} has density "
-                        f"{self.state.rho[bad[0]]:.3e} <= 0 at step {self.step}, "
-                        f"t = {self.t:.6e} s")
+            if msg is None and bad.size:
+                msg = (f"body {self.name!r}: particle {self.gid[bad[0]]} has density "
+                       f"{self.state.rho[bad[0]]:.3e} <= 0 at step {self.step}, "
+                       f"t = {self.t:.6e} s")
+            self._agree(msg)
             if self.variable_h:
                 self.h[:] = self.h0 * (self.rho0 / self.state.rho) ** (1.0 / d)
         split_done = self.formulation == "updated" and self._pairs_once()
@@ -1061,14 +1071,16 @@ class ParticleBody:
             return
         self._agree(msg)
 
-    def _check_state_finite(self, a, what) -> None:
+    def _finite_message(self, a, what) -> str | None:
         ok = np.isfinite(a)
-        msg = None
-        if not ok.all():
-            i = int(np.flatnonzero(~ok)[0])
-            msg = (f"body {self.name!r}: particle {self.gid[i]} has a non-finite "
-                   f"{what} at step {self.step}, t = {self.t:.6e} s")
-        self._agree(msg)
+        if ok.all():
+            return None
+        i = int(np.flatnonzero(~ok)[0])
+        return (f"body {self.name!r}: particle {self.gid[i]} has a non-finite "
+                f"{what} at step {self.step}, t = {self.t:.6e} s")
+
+    def _check_state_finite(self, a, what) -> None:
+        self._agree(self._finite_message(a, what))
 
     def _apply_prescribed(self, t: float) -> None:
         for k, val, until in self._prescribed:
