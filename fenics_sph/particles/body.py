@@ -294,6 +294,7 @@ class ParticleBody:
         self._prescribed: list[tuple[int, np.ndarray, float | None]] = []
         self._prescribed_specs: list[tuple[Callable, object, float | None]] = []
         self.nlist: NeighbourList | None = None
+        self._half = None               # (nlist, threads, half list, chunks): _pair_list
         self._x_build = None
         self._h_build = None
         self.external_work = 0.0
@@ -775,11 +776,26 @@ class ParticleBody:
         thread)."""
         return not self.corrected and self.pair_mode != "gather"
 
-    def _positions(self, half_dt: float) -> np.ndarray:
-        return self.x - half_dt * self.v if half_dt > 0.0 else self.x
+    def _pair_list(self):
+        """The half list (``j > i``) of the current neighbour list and the row bounds of
+        one chunk of about equal pair work per Numba thread: the input of the pair-once
+        loops (built once per neighbour list)."""
+        nl, nt = self.nlist, numba.get_num_threads()
+        if self._half is None or self._half[0] is not nl or self._half[1] != nt:
+            ho, hi = K.half_list(nl.offsets, nl.indices)
+            self._half = (nl, nt, ho, hi, K.pair_chunks(ho, hi, self.n_owned, nt))
+        return self._half[2:]
 
-    def _ensure_neighbours(self, half_dt: float = 0.0, allow_migration: bool = False) -> None:
-        """Build the Verlet neighbour list at ``x - half_dt v`` unless the last one is still
+    def _positions(self, dt: float) -> np.ndarray:
+        """``x - dt/2 v`` (the half-step positions; ``x`` itself for ``dt = 0``)."""
+        if not dt > 0.0:
+            return self.x
+        out = np.empty_like(self.x)
+        K.half_step_positions(self.x, self.v, dt, out)
+        return out
+
+    def _ensure_neighbours(self, dt: float = 0.0, allow_migration: bool = False) -> None:
+        """Build the Verlet neighbour list at ``x - dt/2 v`` unless the last one is still
         valid (on every rank: collective when distributed). With ``allow_migration`` the
         particles that left their rank's box move first (only in :meth:`update_state`, so
         the owned rows stay the same from :meth:`compute_forces` to :meth:`advance`)."""
@@ -790,34 +806,33 @@ class ParticleBody:
             if need:
                 self._build_tl_list()
             return
-        if not allow_migration and self._valid_at_xn and half_dt == 0.0:
+        if not allow_migration and self._valid_at_xn and dt == 0.0:
             return     # update_state checked the list at x^n (and h has not changed)
         self._valid_at_xn = False
-        x = self._positions(half_dt)
+        x = self._positions(dt)
         need = self.nlist is None
         if not need and self.n_owned:
             # valid while every particle moved less than skin/2 of its h at the build and
             # no h grew by more than skin/2: then every pair within 2 h_ij now was within
             # 2 h_ij (1 + skin) at the build
-            hgrow = float((self.h / self._h_build).max())
-            need = hgrow > 1.0 + 0.5 * self.skin
-            # a distributed body migrates only here, in update_state: rebuild here too if
-            # the list would not hold at x^n either (compute_forces), so that the
-            # rebuilds (and migrations) are not all left to compute_forces
-            for y in ((x, self.x) if allow_migration else (x,)):
-                disp2 = ((y - self._x_build) ** 2).sum(axis=1) / self._h_build ** 2
-                need = need or disp2.max() > (0.5 * self.skin) ** 2
+            need = not K.verlet_valid(x, self._x_build, self.h, self._h_build, self.skin)
+            # a distributed body migrates only in update_state: rebuild there too if the
+            # list would not hold at x^n (compute_forces), so that the rebuilds (and the
+            # migrations) are not all left to compute_forces
+            if allow_migration and not need:
+                need = not K.verlet_valid(self.x, self._x_build, self.h, self._h_build,
+                                          self.skin)
         if self.distributed:
             need = self.comm.allreduce(bool(need), op=MPI.LOR)
         if not need:
             # checked at x^n too: compute_forces needs no check of its own unless h changes
             self._valid_at_xn = allow_migration and not self.variable_h
             return
-        self._check_state_finite(x.sum(axis=1), "position")
+        self._check_state_finite(x, "position")
         t0 = time.perf_counter()
         if self.distributed:
             if allow_migration and self._redistribute(x):
-                x = self._positions(half_dt)
+                x = self._positions(dt)
             self._build_halo(x, 2.0 * (1.0 + self.skin) * 1.0001)
         self._x_build = x.copy()
         self._h_build = self.h.copy()
@@ -879,10 +894,9 @@ class ParticleBody:
                         f"{J[bad[0]]:.3e} <= 0 at step {self.step}, t = {self.t:.6e} s")
             self.state.rho[:] = self.rho0 / J
         else:
-            hd = 0.5 * dt
-            self._ensure_neighbours(hd, allow_migration=self.distributed)
+            self._ensure_neighbours(dt, allow_migration=self.distributed)
             n = self.n_owned
-            x_half = self.x - hd * self.v if dt > 0.0 else self.x
+            x_half = self._positions(dt)
             nl = self.nlist
             self._refresh_halo(x=x_half, v=self.v, rho=self.state.rho, h=self.h)
             xa, va, ma, ra, ha, _ = self._all(x_half)
@@ -891,14 +905,15 @@ class ParticleBody:
                                       self._kind, self._hrule, self.C)
             drho = np.empty(n)
             if self._pairs_once():
-                K.strain_rate_pairs(xa, va, ma, ra, ha, nl.offsets, nl.indices, n, d,
-                                    self._kind, self._hrule, numba.get_num_threads(), self.L,
-                                    drho, self.D, self.W)
+                ho, hi, bounds = self._pair_list()
+                K.strain_rate_pairs(xa, va, ma, ra, ha, ho, hi, n, d, self._kind,
+                                    self._hrule, bounds.size - 1, self.L, drho, self.D,
+                                    self.W, bounds)
             else:
                 K.strain_rate(xa, va, ma, ra, ha, nl.offsets, nl.indices, n, d, self._kind,
                               self._hrule, self.corrected, self.C, self.L, drho)
             if self.density_method == "continuity":
-                self.state.rho += dt * drho
+                K.add_scaled(self.state.rho, drho, dt, n)
             else:
                 self._ensure_neighbours()
                 nl = self.nlist
@@ -910,10 +925,10 @@ class ParticleBody:
                                     self._hrule, self.shepard, rho_new)
                 self.state.rho[:] = rho_new
             msg = self._finite_message(self.state.rho, "density")
-            bad = np.flatnonzero(self.state.rho <= 0.0)
-            if msg is None and bad.size:
-                msg = (f"body {self.name!r}: particle {self.gid[bad[0]]} has density "
-                       f"{self.state.rho[bad[0]]:.3e} <= 0 at step {self.step}, "
+            i = int(K.first_nonpositive(self.state.rho))
+            if msg is None and i >= 0:
+                msg = (f"body {self.name!r}: particle {self.gid[i]} has density "
+                       f"{self.state.rho[i]:.3e} <= 0 at step {self.step}, "
                        f"t = {self.t:.6e} s")
             self._agree(msg)
             if self.variable_h:
@@ -925,7 +940,7 @@ class ParticleBody:
         if not split_done:
             K.split_velocity_gradient(self.L, n, self.D, self.W)
         self.c[:] = self.material.update(self.state, self.D, self.W, dt)
-        self._check_state_finite(self.state.stress.sum(axis=1), "stress")
+        self._check_state_finite(self.state.stress, "stress")
         # the neighbour search and the halo exchanges inside this call are counted apart
         self.timings["density"] += (time.perf_counter() - t0
                                     - (self.timings["neighbours"] + self.timings["halo"]
@@ -969,16 +984,16 @@ class ParticleBody:
                 self._refresh_halo(C=self.C)
                 Ca = self._all_C()
             if self._pairs_once():
-                K.momentum_pairs(xa, va, ma, ra, ha, ca, self._all_stress(), nl.offsets,
-                                 nl.indices, n, d, self._kind, self._hrule, self.alpha,
-                                 self.beta, numba.get_num_threads(), self.force,
-                                 self.dedt_visc)
+                ho, hi, bounds = self._pair_list()
+                K.momentum_pairs(xa, va, ma, ra, ha, ca, self._all_stress(), ho, hi, n, d,
+                                 self._kind, self._hrule, self.alpha, self.beta,
+                                 bounds.size - 1, self.force, self.dedt_visc, bounds)
             else:
                 K.momentum(xa, va, ma, ra, ha, ca, self._all_stress(), nl.offsets,
                            nl.indices, n, d, self._kind, self._hrule, self.alpha, self.beta,
                            self.corrected, Ca, self.force, self.dedt_visc)
         if np.any(self.gravity):
-            self.force += self.m[:, None] * self.gravity
+            K.add_body_force(self.force, self.m, self.gravity, n)
         if not self.active.all():
             self.force[~self.active] = 0.0
             self.dedt_visc[~self.active] = 0.0
@@ -998,8 +1013,9 @@ class ParticleBody:
         ``x^(n+1) = x^n + dt_next v^(n+1/2)`` (theory.md section 3, steps 5-8)."""
         t0 = time.perf_counter()
         h0 = self.timings["halo"]
-        self.a[:] = self.force / self.m[:, None]
+        n = self.n_owned
         if self.damping > 0.0 and (self.damping_until is None or t < self.damping_until):
+            self.a[:] = self.force / self.m[:, None]
             # semi-implicit damping: v <- (v + dt a) / (1 + dt c_d)
             v_old = self.v.copy()
             self.v += dt_n * self.a
@@ -1007,7 +1023,7 @@ class ParticleBody:
             self.damping_work += float(np.sum(self.m[:, None] * (
                 0.5 * (v_old + self.v) * (v_old + dt_n * self.a - self.v))))
         else:
-            self.v += dt_n * self.a
+            K.kick(self.force, self.m, self.a, self.v, dt_n, n)
         self.t = float(t) + dt_next
         self._apply_prescribed(t + 0.5 * dt_next)
         if not self.active.all():
@@ -1021,12 +1037,8 @@ class ParticleBody:
             K.xsph(xa, va, ma, ra, ha, nl.offsets, nl.indices, self.n_owned, self.dim,
                    self._kind, self._hrule, self.xsph, dv)
             vx = self.v + dv
-        dx = dt_next * vx
-        self.x += dx
-        if np.any(self.gravity):
-            self.external_work += float(np.sum(self.m[:, None] * self.gravity * dx))
-        self.state.e += dt_n * self.dedt_visc
-        self.viscous_work += dt_n * float(np.dot(self.m, self.dedt_visc))
+        self.external_work += float(K.drift(self.x, vx, self.m, self.gravity, dt_next, n))
+        self.viscous_work += float(K.heat(self.state.e, self.dedt_visc, self.m, dt_n, n))
         self.step += 1
         self.timings["integration"] += time.perf_counter() - t0 - (self.timings["halo"] - h0)
 
@@ -1047,10 +1059,9 @@ class ParticleBody:
     def check_forces(self, step: int, t: float) -> None:
         """Raise SimulationError for a non-finite force or a particle outside the domain
         (on every rank, naming the particle by its global id)."""
-        ok = np.isfinite(self.force).all(axis=1)
+        i = int(K.first_nonfinite(self.force))
         msg = None
-        if not ok.all():
-            i = int(np.flatnonzero(~ok)[0])
+        if i >= 0:
             msg = (f"body {self.name!r}: particle {self.gid[i]} has a non-finite "
                    f"force {self.force[i]} at step {step}, t = {t:.6e} s")
         self._agree(msg)
@@ -1072,10 +1083,9 @@ class ParticleBody:
         self._agree(msg)
 
     def _finite_message(self, a, what) -> str | None:
-        ok = np.isfinite(a)
-        if ok.all():
+        i = int(K.first_nonfinite(np.ascontiguousarray(a)))
+        if i < 0:
             return None
-        i = int(np.flatnonzero(~ok)[0])
         return (f"body {self.name!r}: particle {self.gid[i]} has a non-finite "
                 f"{what} at step {self.step}, t = {self.t:.6e} s")
 
@@ -1086,12 +1096,10 @@ class ParticleBody:
         for k, val, until in self._prescribed:
             if until is not None and t > until:
                 continue
-            free = np.isnan(val)
-            if free.all():
+            if np.isnan(val).all():
                 continue
-            cols = np.flatnonzero(~free)
             idx = np.flatnonzero(self._pmask[:, k])
-            self.v[np.ix_(idx, cols)] = val[cols]
+            K.prescribe_rows(self.v, idx, val)
 
     # ------------------------------------------------------------------------------------
     # checkpoints (fenics_sph.io.checkpoint)
