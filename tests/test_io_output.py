@@ -50,24 +50,34 @@ def test_particle_series_read_back_with_h5py_and_meshio(comm, tmp_path_factory):
     for _ in range(4):
         sim.step()
     comm.barrier()
-    n = len(water)
-    s = water.stress
+
+    def rows(a):
+        """The file's rows: every rank's owned rows in rank order (a distributed body), or
+        the replicated arrays."""
+        a = np.asarray(a)
+        return np.concatenate(comm.allgather(a)) if water.distributed else a
+    n = water.n_global
+    s = rows(water.stress)
     full = np.stack([s[:, 0], s[:, 3], s[:, 5], s[:, 3], s[:, 1], s[:, 4], s[:, 5], s[:, 4],
                      s[:, 2]], axis=1)
     pos = np.zeros((n, 3))
-    pos[:, :2] = water.positions
+    pos[:, :2] = rows(water.positions)
     vel = np.zeros((n, 3))
-    vel[:, :2] = water.velocities
+    vel[:, :2] = rows(water.velocities)
+    rho, p, eps_p, gid = (rows(a) for a in (water.density, water.pressure,
+                                            water.state.eps_p, water.gid))
+    assert np.array_equal(np.sort(gid), np.arange(n))
     last = out.count - 1
     assert out.count == 5                        # the start and 4 steps
     with h5py.File(d / "run_water.h5", "r") as f:
         g = f[f"Step{last}"]
         ok = (g["position"].shape == (n, 3) and np.array_equal(g["position"][...], pos)
               and np.array_equal(g["velocity"][...], vel)
-              and np.array_equal(g["density"][...], water.density)
-              and np.array_equal(g["pressure"][...], water.pressure)
+              and np.array_equal(g["density"][...], rho)
+              and np.array_equal(g["pressure"][...], p)
               and np.array_equal(g["stress"][...], full)
-              and np.array_equal(g["plastic_strain"][...], water.state.eps_p)
+              and np.array_equal(g["plastic_strain"][...], eps_p)
+              and np.array_equal(g["gid"][...], gid)
               and np.all(g["body_id"][...] == 1)
               and np.array_equal(g["connectivity"][...], np.arange(n))
               and g.attrs["time"] == sim.t)
@@ -77,7 +87,7 @@ def test_particle_series_read_back_with_h5py_and_meshio(comm, tmp_path_factory):
         assert points.shape == (n, 3) and cells[0].type == "vertex"
         assert r.num_steps == out.count
         t, pd, _ = r.read_data(last)
-        ok = (t == sim.t and np.array_equal(pd["density"], water.density)
+        ok = (t == sim.t and np.array_equal(pd["density"], rho)
               and np.array_equal(pd["stress"], full) and np.array_equal(pd["velocity"], vel))
         t0, pd0, _ = r.read_data(0)
         ok = ok and t0 == 0.0 and np.array_equal(pd0["velocity"], np.zeros((n, 3)))
