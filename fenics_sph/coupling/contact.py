@@ -255,18 +255,35 @@ class ContactPotential:
         self.timings["exchange"] += time.perf_counter() - t0
         for nm, p in self._points.items():
             p.add_forces(forces[nm])
+        # two reductions: MIN of the time step and the "rows renumbered" flags of the
+        # distributed particle bodies, then SUM of energy, pair counts, resultants, work
         t0 = time.perf_counter()
-        glob = np.empty_like(red)
-        comm.Allreduce(red, glob, op=MPI.SUM)
-        self._dt = comm.allreduce(dt_min, op=MPI.MIN)
+        gids = {nm: p.gid() for nm, p in self._points.items()}
+        moving = [nm for nm, p in self._points.items()   # (also on one rank)
+                  if p.distributed and isinstance(p, ParticlePoints)]
+        prev = self._prev
+        mins = np.array([dt_min] + [
+            0.0 if prev is None or np.array_equal(prev[nm]["gid"], gids[nm]) else -1.0
+            for nm in moving])
+        gmins = np.empty_like(mins)
+        comm.Allreduce(mins, gmins, op=MPI.MIN)
+        self._dt = float(gmins[0])
         self.timings["reduce"] += time.perf_counter() - t0
+        renumbered = [nm for nm, f in zip(moving, gmins[1:]) if f < 0.0]
+        w = self._work(forces, arrays, gids, renumbered)
+        t0 = time.perf_counter()
+        loc = np.append(red.ravel(), w)
+        tot = np.empty_like(loc)
+        comm.Allreduce(loc, tot, op=MPI.SUM)
+        self.timings["reduce"] += time.perf_counter() - t0
+        glob = tot[:-1].reshape(red.shape)
+        self.work += float(tot[-1])
         self._energy = float(glob[:, 0].sum())
         self.active_pairs = int(round(glob[:, 1].sum()))
         self.resultants = {}
         for k, (a, b) in enumerate(self._order):
             self.resultants[(a, b)] = glob[k, 2:].copy()
             self.resultants[(b, a)] = -glob[k, 2:]
-        self._accumulate_work(forces, arrays)
         if self._energy0 is None:
             self._energy0 = self._energy
         self.timings["search"] += t_search
@@ -274,36 +291,28 @@ class ContactPotential:
         self.timings["total"] += time.perf_counter() - t_start
         self.timings["exchange_step"] = self.timings["exchange"] - ex0
 
-    def _accumulate_work(self, forces, arrays) -> None:
-        """Work of the previous step's contact forces, ``f^(n-1) . (x^n - x^(n-2)) / 2``
-        (the displacement a central-difference force drives; ``x^(-1) = x^0``).
+    def _work(self, forces, arrays, gids, renumbered) -> float:
+        """This rank's share of the work of the previous step's contact forces,
+        ``f^(n-1) . (x^n - x^(n-2)) / 2`` (the displacement a central-difference force
+        drives; ``x^(-1) = x^0``), J; keeps this step's forces and positions.
 
         The previous forces and positions are kept per body with the points' global ids;
-        when a distributed body's particles have migrated since (its ids differ on some
-        rank), they are carried to the new layout first (:func:`remap_rows`)."""
+        for the bodies in ``renumbered`` (a distributed body whose particles migrated
+        since: its ids differ on some rank) they are carried to the new layout first
+        (:func:`remap_rows`, collective)."""
         comm = self.comm
         prev = self._prev
         x_now = {nm: np.array(arrays[nm][0], copy=True) for nm in self._points}
-        gids = {nm: p.gid() for nm, p in self._points.items()}
         if prev is None:
             self._prev = {nm: {"gid": gids[nm], "f": forces[nm], "x": x_now[nm],
                                "xp": x_now[nm]} for nm in self._points}
-            return
-        # (a distributed body renumbers its rows at a migration also on one rank)
-        moving = [nm for nm, p in self._points.items()
-                  if p.distributed and isinstance(p, ParticlePoints)]
-        if moving:
-            t0 = time.perf_counter()
-            flags = np.array([0 if np.array_equal(prev[nm]["gid"], gids[nm]) else 1
-                              for nm in moving])
-            flags_all = np.empty_like(flags)
-            comm.Allreduce(flags, flags_all, op=MPI.MAX)
-            for nm, changed in zip(moving, flags_all):
-                if changed:
-                    st = prev[nm]
-                    st["f"], st["x"], st["xp"] = remap_rows(
-                        comm, st["gid"], gids[nm], [st["f"], st["x"], st["xp"]])
-            self.timings["exchange"] += time.perf_counter() - t0
+            return 0.0
+        t0 = time.perf_counter()
+        for nm in renumbered:
+            st = prev[nm]
+            st["f"], st["x"], st["xp"] = remap_rows(comm, st["gid"], gids[nm],
+                                                    [st["f"], st["x"], st["xp"]])
+        self.timings["exchange"] += time.perf_counter() - t0
         w = 0.0
         for nm in self._points:
             st = prev[nm]
@@ -311,7 +320,7 @@ class ContactPotential:
                 w += 0.5 * float(np.sum(st["f"] * (x_now[nm] - st["xp"])))
             self._prev[nm] = {"gid": gids[nm], "f": forces[nm], "x": x_now[nm],
                               "xp": st["x"]}
-        self.work += comm.allreduce(w, op=MPI.SUM)
+        return w
 
     def critical_dt(self, bodies) -> float:
         """Stable time step of the contact springs active at the last force evaluation:
