@@ -13,7 +13,9 @@ import fenics_sph as fs
 from fenics_sph import _compat
 from fenics_sph.coupling._exchange import Halo, remap_rows
 
-pytestmark = [pytest.mark.mpi, pytest.mark.mpi3]
+# every test runs on 2 ranks; those marked mpi3 also on 3 (the test command's short
+# third stage: the rank geometries that 2 ranks cannot make)
+pytestmark = [pytest.mark.mpi]
 
 E, RHO = 210e9, 7830.0
 C0 = math.sqrt(E / RHO)
@@ -149,7 +151,8 @@ def _cross_rank_pairs(comm, a, b):
         np.count_nonzero(close))
 
 
-@pytest.mark.parametrize("owner", [_checker, _slabs], ids=["checker", "slabs"])
+@pytest.mark.parametrize("owner", [_checker, pytest.param(_slabs, marks=pytest.mark.mpi3)],
+                         ids=["checker", "slabs"])
 def test_distributed_points_match_serial_through_migration(comm, owner):
     """Two colliding point bodies distributed over the ranks, migrating every 7 steps:
     300 steps give the positions, velocities, contact energy and contact work of the
@@ -201,6 +204,7 @@ def test_distributed_points_match_serial_through_migration(comm, owner):
     assert abs(es["contact.work"]) > 1e-6 * es["kinetic"]  # the work is not trivially 0
 
 
+@pytest.mark.mpi3
 def test_halo_finds_every_pair_within_reach(comm):
     """Random points on every rank (one rank's box far smaller than the reach): the pairs
     each rank sees with the halo are exactly the brute-force pairs of all points, and the
@@ -235,6 +239,7 @@ def test_halo_finds_every_pair_within_reach(comm):
     assert np.array_equal(back[:, 0], copies)
 
 
+@pytest.mark.mpi3
 def test_remap_rows_follows_the_ids(comm):
     """Rows carried from one layout to another by their global ids, across ranks."""
     n = 50
@@ -321,6 +326,7 @@ def test_fe_fe_contact_matches_serial(comm):
                        rtol=1e-10, atol=1e-10 * np.abs(c1.resultants[("a", "b")]).max())
 
 
+@pytest.mark.mpi3
 def test_overlap_check_names_points_across_ranks(comm):
     """Interpenetrating distributed bodies are refused at t = 0 on every rank, naming the
     two points and where, whichever ranks hold them."""
@@ -431,7 +437,7 @@ def _particle_rows(body):
                  for arr in (body.x, body.v))
 
 
-@pytest.mark.parametrize("kind", ["sph-sph", "fe-sph"])
+@pytest.mark.parametrize("kind", [pytest.param("sph-sph", marks=pytest.mark.mpi3), "fe-sph"])
 def test_distributed_sph_contact_matches_serial(comm, kind):
     """Particle bodies distributed by ParticleBody itself (recursive bisection,
     migration), in contact with each other or with an FE body: 300 steps give the serial
