@@ -75,49 +75,6 @@ K_SIGY, K_HP, K_BETA, K_K, K_E0, K_EPSF, K_B, K_N = 0, 1, 2, 3, 4, 5, 6, 7
 # ------------------------------------------------------------------------------------------
 
 @njit(cache=True, inline="always")
-def _cayley(w, dt, r):
-    """Rotation ``r = (I - W dt/2)^-1 (I + W dt/2)`` of the spin ``w`` (Hughes-Winget)."""
-    # axial vector of A = W dt / 2
-    a1 = 0.5 * dt * w[2, 1]
-    a2 = 0.5 * dt * w[0, 2]
-    a3 = 0.5 * dt * w[1, 0]
-    # A = [[0, -a3, a2], [a3, 0, -a1], [-a2, a1, 0]] for a skew w
-    f = 2.0 / (1.0 + a1 * a1 + a2 * a2 + a3 * a3)
-    # A^2 = a a^T - |a|^2 I
-    aa = a1 * a1 + a2 * a2 + a3 * a3
-    r[0, 0] = 1.0 + f * (a1 * a1 - aa)
-    r[1, 1] = 1.0 + f * (a2 * a2 - aa)
-    r[2, 2] = 1.0 + f * (a3 * a3 - aa)
-    r[0, 1] = f * (-a3 + a1 * a2)
-    r[1, 0] = f * (a3 + a1 * a2)
-    r[0, 2] = f * (a2 + a1 * a3)
-    r[2, 0] = f * (-a2 + a1 * a3)
-    r[1, 2] = f * (-a1 + a2 * a3)
-    r[2, 1] = f * (a1 + a2 * a3)
-
-
-@njit(cache=True, inline="always")
-def _rot_out(s, q):
-    """In place ``s <- q s q^T`` of the Voigt tensor ``s`` (``q`` 3x3), unrolled."""
-    t00, t11, t22, t01, t12, t02 = s[0], s[1], s[2], s[3], s[4], s[5]
-    m00 = q[0, 0] * t00 + q[0, 1] * t01 + q[0, 2] * t02
-    m01 = q[0, 0] * t01 + q[0, 1] * t11 + q[0, 2] * t12
-    m02 = q[0, 0] * t02 + q[0, 1] * t12 + q[0, 2] * t22
-    m10 = q[1, 0] * t00 + q[1, 1] * t01 + q[1, 2] * t02
-    m11 = q[1, 0] * t01 + q[1, 1] * t11 + q[1, 2] * t12
-    m12 = q[1, 0] * t02 + q[1, 1] * t12 + q[1, 2] * t22
-    m20 = q[2, 0] * t00 + q[2, 1] * t01 + q[2, 2] * t02
-    m21 = q[2, 0] * t01 + q[2, 1] * t11 + q[2, 2] * t12
-    m22 = q[2, 0] * t02 + q[2, 1] * t12 + q[2, 2] * t22
-    s[0] = m00 * q[0, 0] + m01 * q[0, 1] + m02 * q[0, 2]
-    s[1] = m10 * q[1, 0] + m11 * q[1, 1] + m12 * q[1, 2]
-    s[2] = m20 * q[2, 0] + m21 * q[2, 1] + m22 * q[2, 2]
-    s[3] = m00 * q[1, 0] + m01 * q[1, 1] + m02 * q[1, 2]
-    s[4] = m10 * q[2, 0] + m11 * q[2, 1] + m12 * q[2, 2]
-    s[5] = m00 * q[2, 0] + m01 * q[2, 1] + m02 * q[2, 2]
-
-
-@njit(cache=True, inline="always")
 def _rot_in(s, q):
     """In place ``s <- q^T s q`` of the Voigt tensor ``s`` (``q`` 3x3), unrolled."""
     t00, t11, t22, t01, t12, t02 = s[0], s[1], s[2], s[3], s[4], s[5]
@@ -196,26 +153,38 @@ def flow_stress(hard, rate_kind, rate_params, tab, lam, epsdot):
     """
     sy = hard[K_SIGY]
     hp = hard[K_HP]
-    beta = hard[K_BETA]
-    k = hard[K_K]
+    if rate_kind == RATE_TABULATED:
+        sy = _interp(tab, 1, epsdot)
+        hp = _interp(tab, 2, epsdot)
+    phi = _rate_factor(rate_kind, rate_params[0], rate_params[1], epsdot)
+    R, Rp = _flow(lam, sy, hp, hard[K_BETA], hard[K_K], hard[K_B], hard[K_N], phi)
+    return R, Rp, 2.0 / 3.0 * (1.0 - hard[K_BETA]) * hp
+
+
+@njit(cache=True, inline="always")
+def _rate_factor(rate_kind, rp0, rp1, epsdot):
+    """The rate factor ``phi(epsdot)`` of :func:`flow_stress` (1 for tabulated laws)."""
     phi = 1.0
     if rate_kind == RATE_COWPER_SYMONDS:
         if epsdot > 0.0:
-            phi = 1.0 + (epsdot / rate_params[0]) ** (1.0 / rate_params[1])
+            phi = 1.0 + (epsdot / rp0) ** (1.0 / rp1)
     elif rate_kind == RATE_JOHNSON_COOK:
-        if epsdot > rate_params[1]:
-            phi = 1.0 + rate_params[0] * np.log(epsdot / rate_params[1])
-    elif rate_kind == RATE_TABULATED:
-        sy = _interp(tab, 1, epsdot)
-        hp = _interp(tab, 2, epsdot)
+        if epsdot > rp1:
+            phi = 1.0 + rp0 * np.log(epsdot / rp1)
+    return phi
+
+
+@njit(cache=True, inline="always")
+def _flow(lam, sy, hp, beta, k, B, nexp, phi):
+    """``(R, dR/dlam)`` of :func:`flow_stress` from scalars (``sy``, ``hp`` at the rate)."""
     eps = k * lam
     s = sy + beta * hp * eps
     ds = beta * hp
-    if hard[K_B] != 0.0:
+    if B != 0.0:
         ee = max(eps, 1e-12)
-        s += hard[K_B] * ee ** hard[K_N]
-        ds += hard[K_B] * hard[K_N] * ee ** (hard[K_N] - 1.0)
-    return k * s * phi, k * k * ds * phi, 2.0 / 3.0 * (1.0 - beta) * hp
+        s += B * ee ** nexp
+        ds += B * nexp * ee ** (nexp - 1.0)
+    return k * s * phi, k * k * ds * phi
 
 
 @njit(cache=True, parallel=True)
@@ -242,8 +211,118 @@ def _interp(tab, row, x):
 
 
 @njit(cache=True, inline="always")
-def return_map_point(xi, an, ash, mn, ms, hard, rate_kind, rate_params, tab, lam_n, epsdot,
-                     tol, max_iter, work):
+def _cayley_t(w21, w02, w10, dt):
+    """Rotation ``(I - W dt/2)^-1 (I + W dt/2)`` of the spin ``W`` (given by ``W[2, 1]``,
+    ``W[0, 2]``, ``W[1, 0]``) as a row-major 9-tuple."""
+    a1 = 0.5 * dt * w21
+    a2 = 0.5 * dt * w02
+    a3 = 0.5 * dt * w10
+    aa = a1 * a1 + a2 * a2 + a3 * a3
+    f = 2.0 / (1.0 + aa)
+    return (1.0 + f * (a1 * a1 - aa), f * (-a3 + a1 * a2), f * (a2 + a1 * a3),
+            f * (a3 + a1 * a2), 1.0 + f * (a2 * a2 - aa), f * (-a1 + a2 * a3),
+            f * (-a2 + a1 * a3), f * (a1 + a2 * a3), 1.0 + f * (a3 * a3 - aa))
+
+
+@njit(cache=True, inline="always")
+def _matmul_t(r, p):
+    """``r p`` of two row-major 9-tuples."""
+    return (r[0] * p[0] + r[1] * p[3] + r[2] * p[6],
+            r[0] * p[1] + r[1] * p[4] + r[2] * p[7],
+            r[0] * p[2] + r[1] * p[5] + r[2] * p[8],
+            r[3] * p[0] + r[4] * p[3] + r[5] * p[6],
+            r[3] * p[1] + r[4] * p[4] + r[5] * p[7],
+            r[3] * p[2] + r[4] * p[5] + r[5] * p[8],
+            r[6] * p[0] + r[7] * p[3] + r[8] * p[6],
+            r[6] * p[1] + r[7] * p[4] + r[8] * p[7],
+            r[6] * p[2] + r[7] * p[5] + r[8] * p[8])
+
+
+@njit(cache=True, inline="always")
+def _rot_out_t(t00, t11, t22, t01, t12, t02, q):
+    """``q s q^T`` of a Voigt tensor given by its components (``q`` a row-major 9-tuple)."""
+    m00 = q[0] * t00 + q[1] * t01 + q[2] * t02
+    m01 = q[0] * t01 + q[1] * t11 + q[2] * t12
+    m02 = q[0] * t02 + q[1] * t12 + q[2] * t22
+    m10 = q[3] * t00 + q[4] * t01 + q[5] * t02
+    m11 = q[3] * t01 + q[4] * t11 + q[5] * t12
+    m12 = q[3] * t02 + q[4] * t12 + q[5] * t22
+    m20 = q[6] * t00 + q[7] * t01 + q[8] * t02
+    m21 = q[6] * t01 + q[7] * t11 + q[8] * t12
+    m22 = q[6] * t02 + q[7] * t12 + q[8] * t22
+    return (m00 * q[0] + m01 * q[1] + m02 * q[2],
+            m10 * q[3] + m11 * q[4] + m12 * q[5],
+            m20 * q[6] + m21 * q[7] + m22 * q[8],
+            m00 * q[3] + m01 * q[4] + m02 * q[5],
+            m10 * q[6] + m11 * q[7] + m12 * q[8],
+            m00 * q[6] + m01 * q[7] + m02 * q[8])
+
+
+@njit(cache=True, inline="always")
+def _rot_in_t(t00, t11, t22, t01, t12, t02, q):
+    """``q^T s q`` of a Voigt tensor given by its components (``q`` a row-major 9-tuple)."""
+    m00 = q[0] * t00 + q[3] * t01 + q[6] * t02
+    m01 = q[0] * t01 + q[3] * t11 + q[6] * t12
+    m02 = q[0] * t02 + q[3] * t12 + q[6] * t22
+    m10 = q[1] * t00 + q[4] * t01 + q[7] * t02
+    m11 = q[1] * t01 + q[4] * t11 + q[7] * t12
+    m12 = q[1] * t02 + q[4] * t12 + q[7] * t22
+    m20 = q[2] * t00 + q[5] * t01 + q[8] * t02
+    m21 = q[2] * t01 + q[5] * t11 + q[8] * t12
+    m22 = q[2] * t02 + q[5] * t12 + q[8] * t22
+    return (m00 * q[0] + m01 * q[3] + m02 * q[6],
+            m10 * q[1] + m11 * q[4] + m12 * q[7],
+            m20 * q[2] + m21 * q[5] + m22 * q[8],
+            m00 * q[1] + m01 * q[4] + m02 * q[7],
+            m10 * q[2] + m11 * q[5] + m12 * q[8],
+            m00 * q[2] + m01 * q[5] + m02 * q[8])
+
+
+@njit(cache=True, inline="always")
+def _hill_q2_t(v0, v1, v2, v3, v4, v5, an, ash):
+    """:func:`_hill_q2` of the components (``an`` 9-tuple, ``ash`` 3-tuple)."""
+    vm = (v0 + v1 + v2) / 3.0
+    x0, x1, x2 = v0 - vm, v1 - vm, v2 - vm
+    qn = (x0 * (an[0] * x0 + an[1] * x1 + an[2] * x2)
+          + x1 * (an[3] * x0 + an[4] * x1 + an[5] * x2)
+          + x2 * (an[6] * x0 + an[7] * x1 + an[8] * x2))
+    qs = ash[0] * v3 * v3 + ash[1] * v4 * v4 + ash[2] * v5 * v5
+    return 1.5 * (qn + qs)
+
+
+@njit(cache=True, inline="always")
+def _hill_grad_t(v0, v1, v2, v3, v4, v5, an, ash, q):
+    """``g = 3/2 A v / q`` as a 6-tuple."""
+    f = 1.5 / q
+    return (f * (an[0] * v0 + an[1] * v1 + an[2] * v2),
+            f * (an[3] * v0 + an[4] * v1 + an[5] * v2),
+            f * (an[6] * v0 + an[7] * v1 + an[8] * v2),
+            f * ash[0] * v3, f * ash[1] * v4, f * ash[2] * v5)
+
+
+@njit(cache=True, inline="always")
+def _ma_t(sc, ck, cn, cs, an, ash):
+    """Normal block of ``M A`` (9-tuple) and shear factors of the return map.
+
+    ``M = sc C_eng + ck diag(1, 1, 1, 1/2, 1/2, 1/2)`` (elastic relaxation plus the Prager
+    backstress), ``A`` the Hill matrix.
+    """
+    m0, m1, m2 = sc * cn[0] + ck, sc * cn[1], sc * cn[2]
+    m3, m4, m5 = sc * cn[3], sc * cn[4] + ck, sc * cn[5]
+    m6, m7, m8 = sc * cn[6], sc * cn[7], sc * cn[8] + ck
+    ma = (m0 * an[0] + m1 * an[3] + m2 * an[6], m0 * an[1] + m1 * an[4] + m2 * an[7],
+          m0 * an[2] + m1 * an[5] + m2 * an[8],
+          m3 * an[0] + m4 * an[3] + m5 * an[6], m3 * an[1] + m4 * an[4] + m5 * an[7],
+          m3 * an[2] + m4 * an[5] + m5 * an[8],
+          m6 * an[0] + m7 * an[3] + m8 * an[6], m6 * an[1] + m7 * an[4] + m8 * an[7],
+          m6 * an[2] + m7 * an[5] + m8 * an[8])
+    return (ma, (sc * cs[0] + 0.5 * ck) * ash[0], (sc * cs[1] + 0.5 * ck) * ash[1],
+            (sc * cs[2] + 0.5 * ck) * ash[2])
+
+
+@njit(cache=True, fastmath={"contract"})
+def return_map_point(t0, t1, t2, t3, t4, t5, an, ash, ma, mu3, mu4, mu5, sy, hp, beta, kfac,
+                     B, nexp, phi, lam_n, tol, max_iter):
     r"""Closest-point (backward Euler) return of a trial relative stress to the Hill surface.
 
     Solves for the plastic multiplier ``dlam`` of
@@ -259,41 +338,30 @@ def return_map_point(xi, an, ash, mn, ms, hard, rate_kind, rate_params, tab, lam
     (bracketed, with bisection as a safeguard).
 
     Args:
-        xi: (6,) trial relative stress ``sigma_tr - alpha_n`` (material frame); overwritten
-            with the returned relative stress.
-        an, ash: Hill matrix blocks. mn: (9,) normal block of M; ms: (3,) shear diagonal.
-        hard, rate_kind, rate_params, tab: hardening law (see :func:`flow_stress`).
+        t0..t5: trial relative stress ``sigma_tr - alpha_n`` (material frame, Voigt).
+        an, ash: Hill matrix blocks (9- and 3-tuples).
+        ma, mu3, mu4, mu5: normal block of ``M A`` and its shear factors (:func:`_ma_t`).
+        sy, hp, beta, kfac, B, nexp, phi: hardening law at the step's strain rate (see
+            :func:`flow_stress`, :func:`_flow`).
         lam_n: accumulated plastic multiplier at the start of the step.
-        epsdot: effective strain rate, 1/s.
         tol: relative tolerance on ``sigma_eq - R``.
         max_iter: Newton iterations allowed.
-        work: (12,) scratch.
 
     Returns:
-        (dlam, status, R) with status 0 when converged.
+        (dlam, status, R, xi0, ..., xi5): status 0 when converged, ``xi`` the returned
+        relative stress.
     """
-    # MA (normal block) and shear factors
-    ma = work  # first 9 entries
-    for a in range(3):
-        for b in range(3):
-            ma[3 * a + b] = (mn[3 * a] * an[b] + mn[3 * a + 1] * an[3 + b]
-                             + mn[3 * a + 2] * an[6 + b])
-    mu3 = ms[0] * ash[0]
-    mu4 = ms[1] * ash[1]
-    mu5 = ms[2] * ash[2]
-    t0, t1, t2, t3, t4, t5 = xi[0], xi[1], xi[2], xi[3], xi[4], xi[5]
     # (I + gam M A) leaves the hydrostatic part unchanged (A annihilates it): solve for the
     # deviatoric part only, which avoids cancellation when the pressure dwarfs R
     tm = (t0 + t1 + t2) / 3.0
     t0 -= tm
     t1 -= tm
     t2 -= tm
-    R0, _, _ = flow_stress(hard, rate_kind, rate_params, tab, lam_n, epsdot)
     lo = 0.0
     hi = np.inf
     dlam = 0.0
     status = STATUS_NOT_CONVERGED
-    R = R0
+    R = 0.0
     x0 = t0
     x1 = t1
     x2 = t2
@@ -304,7 +372,7 @@ def return_map_point(xi, an, ash, mn, ms, hard, rate_kind, rate_params, tab, lam
     dl_eval = 0.0
     for it in range(max_iter):
         dl_eval = dlam
-        R, Rp, _ = flow_stress(hard, rate_kind, rate_params, tab, lam_n + dlam, epsdot)
+        R, Rp = _flow(lam_n + dlam, sy, hp, beta, kfac, B, nexp, phi)
         gam = 1.5 * dlam / R
         dgam = 1.5 / R - 1.5 * dlam * Rp / (R * R)
         # T = I + gam MA; inverse by the adjugate
@@ -383,13 +451,8 @@ def return_map_point(xi, an, ash, mn, ms, hard, rate_kind, rate_params, tab, lam
     if status != STATUS_OK and abs(res) <= max(tol, 1e-9) * R:
         status = STATUS_OK
     fac = R / (res + R) if status == STATUS_OK else 1.0
-    xi[0] = fac * x0 + tm
-    xi[1] = fac * x1 + tm
-    xi[2] = fac * x2 + tm
-    xi[3] = fac * y3
-    xi[4] = fac * y4
-    xi[5] = fac * y5
-    return dl_eval, status, R
+    return (dl_eval, status, R, fac * x0 + tm, fac * x1 + tm, fac * x2 + tm, fac * y3,
+            fac * y4, fac * y5)
 
 
 # ------------------------------------------------------------------------------------------
@@ -397,20 +460,20 @@ def return_map_point(xi, an, ash, mn, ms, hard, rate_kind, rate_params, tab, lam
 # ------------------------------------------------------------------------------------------
 
 @njit(cache=True, inline="always")
-def _principal_max(s):
+def _principal_max(s0, s1, s2, s3, s4, s5):
     """Largest eigenvalue of the symmetric Voigt tensor ``s`` (trigonometric method)."""
-    p1 = s[3] * s[3] + s[4] * s[4] + s[5] * s[5]
-    m = (s[0] + s[1] + s[2]) / 3.0
+    p1 = s3 * s3 + s4 * s4 + s5 * s5
+    m = (s0 + s1 + s2) / 3.0
     if p1 == 0.0:
-        return max(s[0], max(s[1], s[2]))
-    a0 = s[0] - m
-    a1 = s[1] - m
-    a2 = s[2] - m
+        return max(s0, max(s1, s2))
+    a0 = s0 - m
+    a1 = s1 - m
+    a2 = s2 - m
     p2 = a0 * a0 + a1 * a1 + a2 * a2 + 2.0 * p1
     p = np.sqrt(p2 / 6.0)
     # det(B)/2, B = (S - m I)/p
-    det = (a0 * (a1 * a2 - s[4] * s[4]) - s[3] * (s[3] * a2 - s[4] * s[5])
-           + s[5] * (s[3] * s[4] - a1 * s[5]))
+    det = (a0 * (a1 * a2 - s4 * s4) - s3 * (s3 * a2 - s4 * s5)
+           + s5 * (s3 * s4 - a1 * s5))
     r = det / (2.0 * p * p * p)
     r = min(1.0, max(-1.0, r))
     phi = np.arccos(r) / 3.0
@@ -442,6 +505,10 @@ def elastoplastic_update(stress, rho, e, eps_p, history, failed, D, W, dt,
     6. spall and erosion: once ``failed`` the point carries no deviatoric stress and no
        tension (only a compressive pressure).
 
+    The per-point work is in scalar registers (tuples, no scratch arrays on the elastic and
+    return-map paths); the constants of the material (stiffness and Hill blocks, the
+    return map's ``M A`` when no tabulated rate changes it) are formed once per call.
+
     Args:
         stress, rho, e, eps_p, history, failed: the state arrays (see ``MaterialState``);
             ``eps_p`` holds the accumulated plastic multiplier (effective plastic strain).
@@ -468,236 +535,315 @@ def elastoplastic_update(stress, rho, e, eps_p, history, failed, D, W, dt,
     """
     n = stress.shape[0]
     nchunk = (n + CHUNK - 1) // CHUNK
-    want_dep = dep_out.shape[0] == n
+    for ic in prange(nchunk):
+        _update_chunk(ic * CHUNK, min(n, (ic + 1) * CHUNK), stress, rho, e, eps_p, history,
+                      failed, D, W, dt, cn, cs, an, ash, hard, method, rate_kind,
+                      rate_params, tab, eos_kind, eos_params, rho0, spall_kind, spall_params,
+                      wave, use_axes, iso_el, plastic, tol, max_iter, c_out, dep_out, status)
+
+
+@njit(cache=True, fastmath={"contract"})
+def _update_chunk(lo, hi, stress, rho, e, eps_p, history, failed, D, W, dt, cn, cs, an, ash,
+                  hard, method, rate_kind, rate_params, tab, eos_kind, eos_params, rho0,
+                  spall_kind, spall_params, wave, use_axes, iso_el, plastic, tol, max_iter,
+                  c_out, dep_out, status):
+    """Points ``lo <= i < hi`` of :func:`elastoplastic_update` (one thread's chunk)."""
+    want_dep = dep_out.shape[0] == stress.shape[0]
     beta = hard[K_BETA]
     fast_iso = 1 if (iso_el == 1 and method == METHOD_RETURN_MAP) else 0
-    for ic in prange(nchunk):
-        sig = np.empty(6)
-        alp = np.empty(6)
-        de = np.empty(6)   # strain increment, tensor components
-        dee = np.empty(6)  # engineering
-        xi = np.empty(6)
-        g = np.empty(6)
-        tmp = np.empty(6)
-        rw = np.empty((3, 3))
-        q = np.empty((3, 3))
-        qo = np.empty((3, 3))
-        mn = np.empty(9)
-        ms = np.empty(3)
-        work = np.empty(12)
-        for i in range(ic * CHUNK, min(n, (ic + 1) * CHUNK)):
-            status[i] = STATUS_OK
-            d = D[i]
-            w = W[i]
-            # 1. objective rotation (Hughes-Winget) and 2. the material frame
-            _cayley(w, dt, rw)
-            for k in range(6):
-                sig[k] = stress[i, k]
-                alp[k] = history[i, H_ALPHA + k]
-            old0, old1, old2, old3, old4, old5 = sig[0], sig[1], sig[2], sig[3], sig[4], sig[5]
-            de[0] = d[0, 0] * dt
-            de[1] = d[1, 1] * dt
-            de[2] = d[2, 2] * dt
-            de[3] = 0.5 * (d[0, 1] + d[1, 0]) * dt
-            de[4] = 0.5 * (d[1, 2] + d[2, 1]) * dt
-            de[5] = 0.5 * (d[0, 2] + d[2, 0]) * dt
-            trd = d[0, 0] + d[1, 1] + d[2, 2]
-            dm0 = d[0, 0] - trd / 3.0
-            dm1 = d[1, 1] - trd / 3.0
-            dm2 = d[2, 2] - trd / 3.0
-            d01 = 0.5 * (d[0, 1] + d[1, 0])
-            d12 = 0.5 * (d[1, 2] + d[2, 1])
-            d02 = 0.5 * (d[0, 2] + d[2, 0])
-            epsdot = np.sqrt(2.0 / 3.0 * (dm0 * dm0 + dm1 * dm1 + dm2 * dm2
-                                          + 2.0 * (d01 * d01 + d12 * d12 + d02 * d02)))
-            if use_axes == 1:
-                # Q_new = Rw Q_old, so the rotated stress seen in the new material frame,
-                # Q_new^T (Rw sigma Rw^T) Q_new, is the old stress in the old frame; the
-                # backstress is kept in the material frame and needs no rotation.
-                for a in range(3):
-                    for b in range(3):
-                        qo[a, b] = history[i, H_AXES + 3 * a + b]
-                for a in range(3):
-                    for b in range(3):
-                        q[a, b] = rw[a, 0] * qo[0, b] + rw[a, 1] * qo[1, b] + rw[a, 2] * qo[2, b]
-                if fast_iso == 1:
-                    # isotropic elasticity commutes with rotations: predict in the global
-                    # frame and go to the material frame only for the yield check
-                    _rot_out(sig, rw)
-                    inframe = False
-                else:
-                    _rot_in(sig, qo)
-                    _rot_in(de, q)
-                    inframe = True
+    # constants of the material, once per chunk
+    cnt = (cn[0], cn[1], cn[2], cn[3], cn[4], cn[5], cn[6], cn[7], cn[8])
+    cst = (cs[0], cs[1], cs[2])
+    ant = (an[0], an[1], an[2], an[3], an[4], an[5], an[6], an[7], an[8])
+    asht = (ash[0], ash[1], ash[2])
+    tabulated = rate_kind == RATE_TABULATED
+    sy0 = hard[K_SIGY]
+    hp0 = hard[K_HP]
+    kfac = hard[K_K]
+    bexp = hard[K_B]
+    nexp = hard[K_N]
+    rp0 = rate_params[0]
+    rp1 = rate_params[1]
+    ck0 = 2.0 / 3.0 * (1.0 - beta) * hp0
+    ma0, mu30, mu40, mu50 = _ma_t(1.0, ck0, cnt, cst, ant, asht)
+    bound = wave[3]
+    pmod = wave[0]
+    gmax = wave[1]
+    kbulk = wave[2]
+    epsf0 = hard[K_EPSF]
+    e0 = hard[K_E0]
+    # scratch of the tangent-stiffness path only (not on the hot paths)
+    sig_a = np.empty(6)
+    alp_a = np.empty(6)
+    xi_a = np.empty(6)
+    tmp_a = np.empty(6)
+    dee_a = np.empty(6)
+    g_a = np.empty(6)
+    work = np.empty(12)
+    for i in range(lo, hi):
+        status[i] = STATUS_OK
+        d00 = D[i, 0, 0]
+        d11 = D[i, 1, 1]
+        d22 = D[i, 2, 2]
+        d01 = 0.5 * (D[i, 0, 1] + D[i, 1, 0])
+        d12 = 0.5 * (D[i, 1, 2] + D[i, 2, 1])
+        d02 = 0.5 * (D[i, 0, 2] + D[i, 2, 0])
+        # 1. objective rotation (Hughes-Winget) and 2. the material frame
+        rw = _cayley_t(W[i, 2, 1], W[i, 0, 2], W[i, 1, 0], dt)
+        old0 = stress[i, 0]
+        old1 = stress[i, 1]
+        old2 = stress[i, 2]
+        old3 = stress[i, 3]
+        old4 = stress[i, 4]
+        old5 = stress[i, 5]
+        a0 = history[i, H_ALPHA]
+        a1 = history[i, H_ALPHA + 1]
+        a2 = history[i, H_ALPHA + 2]
+        a3 = history[i, H_ALPHA + 3]
+        a4 = history[i, H_ALPHA + 4]
+        a5 = history[i, H_ALPHA + 5]
+        de0 = d00 * dt
+        de1 = d11 * dt
+        de2 = d22 * dt
+        de3 = d01 * dt
+        de4 = d12 * dt
+        de5 = d02 * dt
+        trd = d00 + d11 + d22
+        dm0 = d00 - trd / 3.0
+        dm1 = d11 - trd / 3.0
+        dm2 = d22 - trd / 3.0
+        epsdot = np.sqrt(2.0 / 3.0 * (dm0 * dm0 + dm1 * dm1 + dm2 * dm2
+                                      + 2.0 * (d01 * d01 + d12 * d12 + d02 * d02)))
+        q = rw
+        if use_axes == 1:
+            # Q_new = Rw Q_old, so the rotated stress seen in the new material frame,
+            # Q_new^T (Rw sigma Rw^T) Q_new, is the old stress in the old frame; the
+            # backstress is kept in the material frame and needs no rotation.
+            qo = (history[i, H_AXES], history[i, H_AXES + 1], history[i, H_AXES + 2],
+                  history[i, H_AXES + 3], history[i, H_AXES + 4], history[i, H_AXES + 5],
+                  history[i, H_AXES + 6], history[i, H_AXES + 7], history[i, H_AXES + 8])
+            q = _matmul_t(rw, qo)
+            if fast_iso == 1:
+                # isotropic elasticity commutes with rotations: predict in the global
+                # frame and go to the material frame only for the yield check
+                s0, s1, s2, s3, s4, s5 = _rot_out_t(old0, old1, old2, old3, old4, old5, rw)
+                inframe = False
             else:
-                _rot_out(sig, rw)
-                if beta < 1.0:
-                    _rot_out(alp, rw)
+                s0, s1, s2, s3, s4, s5 = _rot_in_t(old0, old1, old2, old3, old4, old5, qo)
+                de0, de1, de2, de3, de4, de5 = _rot_in_t(de0, de1, de2, de3, de4, de5, q)
                 inframe = True
-            for k in range(3):
-                dee[k] = de[k]
-                dee[k + 3] = 2.0 * de[k + 3]
-            sc = 1.0
-            if rate_kind == RATE_TABULATED:
-                sc = _interp(tab, 3, epsdot) / hard[K_E0]
-            dlam = 0.0
-            if failed[i] == 0:
-                # 3. elastic predictor
-                _stiff(cn, cs, sc, dee, tmp)
-                for k in range(6):
-                    sig[k] += tmp[k]
-                if plastic == 1:
-                    lam_n = eps_p[i]
-                    R, Rp, ck = flow_stress(hard, rate_kind, rate_params, tab, lam_n, epsdot)
-                    inside = False
+        else:
+            s0, s1, s2, s3, s4, s5 = _rot_out_t(old0, old1, old2, old3, old4, old5, rw)
+            if beta < 1.0:
+                a0, a1, a2, a3, a4, a5 = _rot_out_t(a0, a1, a2, a3, a4, a5, rw)
+            inframe = True
+        sc = 1.0
+        if tabulated:
+            sc = _interp(tab, 3, epsdot) / e0
+        dlam = 0.0
+        x0 = x1 = x2 = x3 = x4 = x5 = 0.0
+        if failed[i] == 0:
+            # 3. elastic predictor (engineering shears)
+            s0 += sc * (cnt[0] * de0 + cnt[1] * de1 + cnt[2] * de2)
+            s1 += sc * (cnt[3] * de0 + cnt[4] * de1 + cnt[5] * de2)
+            s2 += sc * (cnt[6] * de0 + cnt[7] * de1 + cnt[8] * de2)
+            s3 += sc * cst[0] * (2.0 * de3)
+            s4 += sc * cst[1] * (2.0 * de4)
+            s5 += sc * cst[2] * (2.0 * de5)
+            if plastic == 1:
+                lam_n = eps_p[i]
+                sy = sy0
+                hp = hp0
+                ck = ck0
+                if tabulated:
+                    sy = _interp(tab, 1, epsdot)
+                    hp = _interp(tab, 2, epsdot)
+                    ck = 2.0 / 3.0 * (1.0 - beta) * hp
+                phi = _rate_factor(rate_kind, rp0, rp1, epsdot)
+                R, Rp = _flow(lam_n, sy, hp, beta, kfac, bexp, nexp, phi)
+                inside = False
+                if not inframe:
+                    # rotation-invariant bound sigma_eq <= wave[3] (|dev sigma| + |alpha|)
+                    # (Frobenius norms): points well inside skip the rotation
+                    sm = (s0 + s1 + s2) / 3.0
+                    n2 = ((s0 - sm) ** 2 + (s1 - sm) ** 2 + (s2 - sm) ** 2
+                          + 2.0 * (s3 * s3 + s4 * s4 + s5 * s5))
+                    an2 = (a0 * a0 + a1 * a1 + a2 * a2
+                           + 2.0 * (a3 * a3 + a4 * a4 + a5 * a5))
+                    inside = bound * (np.sqrt(n2) + np.sqrt(an2)) < (1.0 - 1e-10) * R
+                qtr = 0.0
+                if not inside:
+                    if inframe:
+                        x0, x1, x2, x3, x4, x5 = s0, s1, s2, s3, s4, s5
+                    else:
+                        x0, x1, x2, x3, x4, x5 = _rot_in_t(s0, s1, s2, s3, s4, s5, q)
+                    x0 -= a0
+                    x1 -= a1
+                    x2 -= a2
+                    x3 -= a3
+                    x4 -= a4
+                    x5 -= a5
+                    qtr = np.sqrt(max(_hill_q2_t(x0, x1, x2, x3, x4, x5, ant, asht), 0.0))
+                if not inside and qtr - R > tol * R:
                     if not inframe:
-                        # rotation-invariant bound sigma_eq <= wave[3] (|dev sigma| + |alpha|)
-                        # (Frobenius norms): points well inside skip the rotation
-                        sm = (sig[0] + sig[1] + sig[2]) / 3.0
-                        n2 = ((sig[0] - sm) ** 2 + (sig[1] - sm) ** 2 + (sig[2] - sm) ** 2
-                              + 2.0 * (sig[3] * sig[3] + sig[4] * sig[4] + sig[5] * sig[5]))
-                        a2 = (alp[0] * alp[0] + alp[1] * alp[1] + alp[2] * alp[2]
-                              + 2.0 * (alp[3] * alp[3] + alp[4] * alp[4] + alp[5] * alp[5]))
-                        inside = wave[3] * (np.sqrt(n2) + np.sqrt(a2)) < (1.0 - 1e-10) * R
-                    qtr = 0.0
-                    if not inside:
-                        for k in range(6):
-                            xi[k] = sig[k]
-                        if not inframe:
-                            _rot_in(xi, q)
-                        for k in range(6):
-                            xi[k] -= alp[k]
-                        qtr = np.sqrt(max(_hill_q2(xi, an, ash), 0.0))
-                    if not inside and qtr - R > tol * R:
-                        if not inframe:
-                            for k in range(6):
-                                sig[k] = xi[k] + alp[k]
-                            inframe = True
-                        if method == METHOD_RETURN_MAP:
-                            for k in range(9):
-                                mn[k] = sc * cn[k]
-                            mn[0] += ck
-                            mn[4] += ck
-                            mn[8] += ck
-                            for k in range(3):
-                                ms[k] = sc * cs[k] + 0.5 * ck
-                            dlam, st, R = return_map_point(xi, an, ash, mn, ms, hard, rate_kind,
-                                                           rate_params, tab, lam_n, epsdot,
-                                                           tol, max_iter, work)
-                            if st != STATUS_OK:
-                                status[i] = st
-                                continue
-                            _hill_grad(xi, an, ash, R, g)
-                            for k in range(3):
-                                alp[k] += ck * dlam * g[k]
-                                alp[k + 3] += ck * dlam * 0.5 * g[k + 3]
-                            for k in range(6):
-                                sig[k] = xi[k] + alp[k]
+                        s0, s1, s2 = x0 + a0, x1 + a1, x2 + a2
+                        s3, s4, s5 = x3 + a3, x4 + a4, x5 + a5
+                        inframe = True
+                    if method == METHOD_RETURN_MAP:
+                        if tabulated:
+                            ma, mu3, mu4, mu5 = _ma_t(sc, ck, cnt, cst, ant, asht)
                         else:
-                            dlam = _tangent_stiffness(sig, alp, xi, tmp, dee, g, an, ash, cn,
-                                                      cs, sc, R, Rp, ck, work)
-                        eps_p[i] = lam_n + dlam
-            # back to the global frame
-            if use_axes == 1 and inframe:
-                _rot_out(sig, q)
-            if want_dep:
-                if dlam > 0.0:
-                    _hill_grad(xi, an, ash, np.sqrt(max(_hill_q2(xi, an, ash), 1e-300)), g)
-                    for k in range(3):
-                        tmp[k] = dlam * g[k]
-                        tmp[k + 3] = 0.5 * dlam * g[k + 3]
-                    if use_axes == 1:
-                        _rot_out(tmp, q)
-                    for k in range(6):
-                        dep_out[i, k] = tmp[k]
-                else:
-                    for k in range(6):
-                        dep_out[i, k] = 0.0
-            # erosion at the failure strain
-            epsf = hard[K_EPSF]
-            if rate_kind == RATE_TABULATED:
-                epsf = _interp(tab, 4, epsdot)
-            if failed[i] == 0 and eps_p[i] * hard[K_K] >= epsf:
-                failed[i] = 1
+                            ma, mu3, mu4, mu5 = ma0, mu30, mu40, mu50
+                        dlam, st, R, x0, x1, x2, x3, x4, x5 = return_map_point(
+                            x0, x1, x2, x3, x4, x5, ant, asht, ma, mu3, mu4, mu5, sy, hp, beta,
+                            kfac, bexp, nexp, phi, lam_n, tol, max_iter)
+                        if st != STATUS_OK:
+                            status[i] = st
+                            continue
+                        g0, g1, g2, g3, g4, g5 = _hill_grad_t(x0, x1, x2, x3, x4, x5,
+                                                              ant, asht, R)
+                        f = ck * dlam
+                        a0 += f * g0
+                        a1 += f * g1
+                        a2 += f * g2
+                        a3 += f * 0.5 * g3
+                        a4 += f * 0.5 * g4
+                        a5 += f * 0.5 * g5
+                        s0, s1, s2 = x0 + a0, x1 + a1, x2 + a2
+                        s3, s4, s5 = x3 + a3, x4 + a4, x5 + a5
+                    else:
+                        # the thesis's forward-Euler update (arrays; not a hot path)
+                        sig_a[0], sig_a[1], sig_a[2] = s0, s1, s2
+                        sig_a[3], sig_a[4], sig_a[5] = s3, s4, s5
+                        alp_a[0], alp_a[1], alp_a[2] = a0, a1, a2
+                        alp_a[3], alp_a[4], alp_a[5] = a3, a4, a5
+                        dee_a[0], dee_a[1], dee_a[2] = de0, de1, de2
+                        dee_a[3], dee_a[4], dee_a[5] = 2.0 * de3, 2.0 * de4, 2.0 * de5
+                        _stiff(cn, cs, sc, dee_a, tmp_a)
+                        dlam = _tangent_stiffness(sig_a, alp_a, xi_a, tmp_a, dee_a, g_a,
+                                                  an, ash, cn, cs, sc, R, Rp, ck, work)
+                        s0, s1, s2 = sig_a[0], sig_a[1], sig_a[2]
+                        s3, s4, s5 = sig_a[3], sig_a[4], sig_a[5]
+                        a0, a1, a2 = alp_a[0], alp_a[1], alp_a[2]
+                        a3, a4, a5 = alp_a[3], alp_a[4], alp_a[5]
+                        x0, x1, x2 = xi_a[0], xi_a[1], xi_a[2]
+                        x3, x4, x5 = xi_a[3], xi_a[4], xi_a[5]
+                    eps_p[i] = lam_n + dlam
+        # back to the global frame
+        if use_axes == 1 and inframe:
+            s0, s1, s2, s3, s4, s5 = _rot_out_t(s0, s1, s2, s3, s4, s5, q)
+        if want_dep:
+            if dlam > 0.0:
+                qq = np.sqrt(max(_hill_q2_t(x0, x1, x2, x3, x4, x5, ant, asht), 1e-300))
+                g0, g1, g2, g3, g4, g5 = _hill_grad_t(x0, x1, x2, x3, x4, x5, ant, asht,
+                                                      qq)
+                p0, p1, p2 = dlam * g0, dlam * g1, dlam * g2
+                p3, p4, p5 = 0.5 * dlam * g3, 0.5 * dlam * g4, 0.5 * dlam * g5
+                if use_axes == 1:
+                    p0, p1, p2, p3, p4, p5 = _rot_out_t(p0, p1, p2, p3, p4, p5, q)
+                dep_out[i, 0] = p0
+                dep_out[i, 1] = p1
+                dep_out[i, 2] = p2
+                dep_out[i, 3] = p3
+                dep_out[i, 4] = p4
+                dep_out[i, 5] = p5
+            else:
                 for k in range(6):
-                    sig[k] = 0.0
-            pw_old = (old0 * d[0, 0] + old1 * d[1, 1] + old2 * d[2, 2]
-                      + old3 * (d[0, 1] + d[1, 0]) + old4 * (d[1, 2] + d[2, 1])
-                      + old5 * (d[0, 2] + d[2, 0]))
-            # 5. EOS: deviator from the return map, pressure from the EOS
-            if eos_kind >= 0:
-                m = (sig[0] + sig[1] + sig[2]) / 3.0
-                sig[0] -= m
-                sig[1] -= m
-                sig[2] -= m
-                if failed[i] == 1:
-                    for k in range(6):
-                        sig[k] = 0.0
-                pw_dev = (sig[0] * d[0, 0] + sig[1] * d[1, 1] + sig[2] * d[2, 2]
-                          + sig[3] * (d[0, 1] + d[1, 0]) + sig[4] * (d[1, 2] + d[2, 1])
-                          + sig[5] * (d[0, 2] + d[2, 0]))
-                estar = e[i] + 0.5 * dt * (pw_old + pw_dev) / rho[i]
-                pa = eos_pressure(eos_kind, eos_params, rho0, rho[i], estar)
-                pb = eos_pressure(eos_kind, eos_params, rho0, rho[i], estar + 1.0) - pa
-                kk = 0.5 * dt * trd / rho[i]
-                enew = estar - kk * pa / (1.0 + kk * pb)
-                p = pa + pb * (enew - estar)
-                if failed[i] == 1 and p < 0.0:
-                    p = 0.0
-                    enew = estar
-                sig[0] -= p
-                sig[1] -= p
-                sig[2] -= p
-                e[i] = enew
+                    dep_out[i, k] = 0.0
+        # erosion at the failure strain
+        epsf = epsf0
+        if tabulated:
+            epsf = _interp(tab, 4, epsdot)
+        if failed[i] == 0 and eps_p[i] * kfac >= epsf:
+            failed[i] = 1
+            s0 = s1 = s2 = s3 = s4 = s5 = 0.0
+        pw_old = (old0 * d00 + old1 * d11 + old2 * d22
+                  + 2.0 * (old3 * d01 + old4 * d12 + old5 * d02))
+        # 5. EOS: deviator from the return map, pressure from the EOS
+        if eos_kind >= 0:
+            m = (s0 + s1 + s2) / 3.0
+            s0 -= m
+            s1 -= m
+            s2 -= m
+            if failed[i] == 1:
+                s0 = s1 = s2 = s3 = s4 = s5 = 0.0
+            pw_dev = (s0 * d00 + s1 * d11 + s2 * d22
+                      + 2.0 * (s3 * d01 + s4 * d12 + s5 * d02))
+            estar = e[i] + 0.5 * dt * (pw_old + pw_dev) / rho[i]
+            pa = eos_pressure(eos_kind, eos_params, rho0, rho[i], estar)
+            pb = eos_pressure(eos_kind, eos_params, rho0, rho[i], estar + 1.0) - pa
+            kk = 0.5 * dt * trd / rho[i]
+            enew = estar - kk * pa / (1.0 + kk * pb)
+            p = pa + pb * (enew - estar)
+            if failed[i] == 1 and p < 0.0:
+                p = 0.0
+                enew = estar
+            s0 -= p
+            s1 -= p
+            s2 -= p
+            e[i] = enew
+        else:
+            if failed[i] == 1:
+                # no deviator, no tension: a compressive pressure from the bulk modulus
+                pold = -(old0 + old1 + old2) / 3.0
+                p = max(pold - kbulk * trd * dt, 0.0)
+                s0 = s1 = s2 = -p
+                s3 = s4 = s5 = 0.0
+            pw_new = (s0 * d00 + s1 * d11 + s2 * d22
+                      + 2.0 * (s3 * d01 + s4 * d12 + s5 * d02))
+            e[i] += 0.5 * dt * (pw_old + pw_new) / rho[i]
+        # 6. spall
+        if spall_kind != SPALL_NONE and failed[i] == 0:
+            p = -(s0 + s1 + s2) / 3.0
+            spall = False
+            if spall_kind == SPALL_PRESSURE:
+                spall = p < spall_params[0]
+            elif spall_kind == SPALL_PRINCIPAL:
+                spall = _principal_max(s0, s1, s2, s3, s4, s5) > spall_params[0]
             else:
-                if failed[i] == 1:
-                    # no deviator, no tension: a compressive pressure from the bulk modulus
-                    pold = -(old0 + old1 + old2) / 3.0
-                    p = max(pold - wave[2] * trd * dt, 0.0)
-                    for k in range(6):
-                        sig[k] = 0.0
-                    sig[0] = -p
-                    sig[1] = -p
-                    sig[2] = -p
-                pw_new = (sig[0] * d[0, 0] + sig[1] * d[1, 1] + sig[2] * d[2, 2]
-                          + sig[3] * (d[0, 1] + d[1, 0]) + sig[4] * (d[1, 2] + d[2, 1])
-                          + sig[5] * (d[0, 2] + d[2, 0]))
-                e[i] += 0.5 * dt * (pw_old + pw_new) / rho[i]
-            # 6. spall
-            if spall_kind != SPALL_NONE and failed[i] == 0:
-                p = -(sig[0] + sig[1] + sig[2]) / 3.0
-                spall = False
-                if spall_kind == SPALL_PRESSURE:
-                    spall = p < spall_params[0]
-                elif spall_kind == SPALL_PRINCIPAL:
-                    spall = _principal_max(sig) > spall_params[0]
-                else:
-                    c0 = spall_params[0]
-                    ps = np.sqrt(2.0 * rho0 * c0 * c0 * spall_params[1] * spall_params[2])
-                    if trd > 0.0:
-                        pb_ = (3.0 * rho0 * c0 * spall_params[3] * spall_params[3] * trd) \
-                            ** (1.0 / 3.0)
-                        ps = min(ps, pb_)
-                    spall = -p > ps
-                if spall:
-                    failed[i] = 1
-                    for k in range(6):
-                        sig[k] = 0.0
-            for k in range(6):
-                stress[i, k] = sig[k]
-                history[i, H_ALPHA + k] = alp[k]
-            history[i, H_RATE] = epsdot
-            history[i, H_DEPS] = dlam
-            if use_axes == 1:
-                for a in range(3):
-                    for b in range(3):
-                        history[i, H_AXES + 3 * a + b] = q[a, b]
-            # wave speed
-            if eos_kind >= 0:
-                ce = eos_sound_speed(eos_kind, eos_params, rho0, rho[i], e[i])
-                c_out[i] = np.sqrt(ce * ce + 4.0 / 3.0 * sc * wave[1] / rho[i])
-            else:
-                c_out[i] = np.sqrt(sc * wave[0] / rho[i])
+                c0 = spall_params[0]
+                ps = np.sqrt(2.0 * rho0 * c0 * c0 * spall_params[1] * spall_params[2])
+                if trd > 0.0:
+                    pb_ = (3.0 * rho0 * c0 * spall_params[3] * spall_params[3] * trd) \
+                        ** (1.0 / 3.0)
+                    ps = min(ps, pb_)
+                spall = -p > ps
+            if spall:
+                failed[i] = 1
+                s0 = s1 = s2 = s3 = s4 = s5 = 0.0
+        stress[i, 0] = s0
+        stress[i, 1] = s1
+        stress[i, 2] = s2
+        stress[i, 3] = s3
+        stress[i, 4] = s4
+        stress[i, 5] = s5
+        if dlam > 0.0 or use_axes == 0:
+            # the backstress changes only in a plastic step (or with the spin when it
+            # is kept in the global frame)
+            history[i, H_ALPHA] = a0
+            history[i, H_ALPHA + 1] = a1
+            history[i, H_ALPHA + 2] = a2
+            history[i, H_ALPHA + 3] = a3
+            history[i, H_ALPHA + 4] = a4
+            history[i, H_ALPHA + 5] = a5
+        history[i, H_RATE] = epsdot
+        history[i, H_DEPS] = dlam
+        if use_axes == 1:
+            history[i, H_AXES] = q[0]
+            history[i, H_AXES + 1] = q[1]
+            history[i, H_AXES + 2] = q[2]
+            history[i, H_AXES + 3] = q[3]
+            history[i, H_AXES + 4] = q[4]
+            history[i, H_AXES + 5] = q[5]
+            history[i, H_AXES + 6] = q[6]
+            history[i, H_AXES + 7] = q[7]
+            history[i, H_AXES + 8] = q[8]
+        # wave speed
+        if eos_kind >= 0:
+            ce = eos_sound_speed(eos_kind, eos_params, rho0, rho[i], e[i])
+            c_out[i] = np.sqrt(ce * ce + 4.0 / 3.0 * sc * gmax / rho[i])
+        else:
+            c_out[i] = np.sqrt(sc * pmod / rho[i])
 
 
 @njit(cache=True)
@@ -803,82 +949,98 @@ def von_mises_update(stress, rho, e, eps_p, history, D, W, dt, lam, mu, sigma_y,
     The stress is rotated with the same Hughes-Winget rotation as the Hill48 kernel.
     """
     n = stress.shape[0]
-    want_dep = dep_out.shape[0] == n
     nchunk = (n + CHUNK - 1) // CHUNK
     for ic in prange(nchunk):
-        rw = np.empty((3, 3))
-        sig = np.empty(6)
-        alp = np.empty(6)
-        old = np.empty(6)
-        s = np.empty(6)
-        for i in range(ic * CHUNK, min(n, (ic + 1) * CHUNK)):
-            _vm_point(i, stress, rho, e, eps_p, history, D, W, dt, lam, mu, sigma_y, hp,
-                      beta, c_out, dep_out, want_dep, rw, sig, alp, old, s)
+        _vm_chunk(ic * CHUNK, min(n, (ic + 1) * CHUNK), stress, rho, e, eps_p, history, D, W,
+                  dt, lam, mu, sigma_y, hp, beta, c_out, dep_out)
 
 
-@njit(cache=True, inline="always")
-def _vm_point(i, stress, rho, e, eps_p, history, D, W, dt, lam, mu, sigma_y, hp, beta,
-              c_out, dep_out, want_dep, rw, sig, alp, old, s):
-    """One point of :func:`von_mises_update` (scratch arrays from the caller)."""
-    if True:
-        _cayley(W[i], dt, rw)
-        d = D[i]
-        for k in range(6):
-            sig[k] = stress[i, k]
-            alp[k] = history[i, k]
-        for k in range(6):
-            old[k] = sig[k]
-        _rot_out(sig, rw)
-        _rot_out(alp, rw)
-        trd = d[0, 0] + d[1, 1] + d[2, 2]
-        sig[0] += dt * (lam * trd + 2.0 * mu * d[0, 0])
-        sig[1] += dt * (lam * trd + 2.0 * mu * d[1, 1])
-        sig[2] += dt * (lam * trd + 2.0 * mu * d[2, 2])
-        sig[3] += dt * mu * (d[0, 1] + d[1, 0])
-        sig[4] += dt * mu * (d[1, 2] + d[2, 1])
-        sig[5] += dt * mu * (d[0, 2] + d[2, 0])
-        m = (sig[0] + sig[1] + sig[2]) / 3.0
-        for k in range(6):
-            s[k] = sig[k] - alp[k]
-        ms = (s[0] + s[1] + s[2]) / 3.0
-        s[0] -= ms
-        s[1] -= ms
-        s[2] -= ms
-        qtr = np.sqrt(1.5 * (s[0] * s[0] + s[1] * s[1] + s[2] * s[2]
-                             + 2.0 * (s[3] * s[3] + s[4] * s[4] + s[5] * s[5])))
+@njit(cache=True, fastmath={"contract"})
+def _vm_chunk(lo, hi, stress, rho, e, eps_p, history, D, W, dt, lam, mu, sigma_y, hp, beta,
+              c_out, dep_out):
+    """Points ``lo <= i < hi`` of :func:`von_mises_update` (scalar registers only)."""
+    want_dep = dep_out.shape[0] == stress.shape[0]
+    ck = 2.0 / 3.0 * (1.0 - beta) * hp
+    pmod = lam + 2.0 * mu
+    for i in range(lo, hi):
+        rw = _cayley_t(W[i, 2, 1], W[i, 0, 2], W[i, 1, 0], dt)
+        d00 = D[i, 0, 0]
+        d11 = D[i, 1, 1]
+        d22 = D[i, 2, 2]
+        d01 = D[i, 0, 1] + D[i, 1, 0]
+        d12 = D[i, 1, 2] + D[i, 2, 1]
+        d02 = D[i, 0, 2] + D[i, 2, 0]
+        o0 = stress[i, 0]
+        o1 = stress[i, 1]
+        o2 = stress[i, 2]
+        o3 = stress[i, 3]
+        o4 = stress[i, 4]
+        o5 = stress[i, 5]
+        s0, s1, s2, s3, s4, s5 = _rot_out_t(o0, o1, o2, o3, o4, o5, rw)
+        a0, a1, a2, a3, a4, a5 = _rot_out_t(history[i, 0], history[i, 1], history[i, 2],
+                                            history[i, 3], history[i, 4], history[i, 5], rw)
+        trd = d00 + d11 + d22
+        s0 += dt * (lam * trd + 2.0 * mu * d00)
+        s1 += dt * (lam * trd + 2.0 * mu * d11)
+        s2 += dt * (lam * trd + 2.0 * mu * d22)
+        s3 += dt * mu * d01
+        s4 += dt * mu * d12
+        s5 += dt * mu * d02
+        m = (s0 + s1 + s2) / 3.0
+        x0, x1, x2, x3, x4, x5 = s0 - a0, s1 - a1, s2 - a2, s3 - a3, s4 - a4, s5 - a5
+        xm = (x0 + x1 + x2) / 3.0
+        x0 -= xm
+        x1 -= xm
+        x2 -= xm
+        qtr = np.sqrt(1.5 * (x0 * x0 + x1 * x1 + x2 * x2
+                             + 2.0 * (x3 * x3 + x4 * x4 + x5 * x5)))
         R = sigma_y + beta * hp * eps_p[i]
         dlam = 0.0
         if qtr > R:
             dlam = (qtr - R) / (3.0 * mu + hp)
             fac = 1.0 - 3.0 * mu * dlam / qtr
-            ck = 2.0 / 3.0 * (1.0 - beta) * hp
             # dev(sigma) = dev(sigma_tr) - 2 mu dlam n = fac xi_tr + dev(alpha_n)
-            tra = (alp[0] + alp[1] + alp[2]) / 3.0
-            for k in range(6):
-                sig[k] = fac * s[k] + alp[k]
-            for k in range(3):
-                sig[k] += m - tra
-            for k in range(6):
-                alp[k] += ck * dlam * 1.5 * s[k] / qtr   # Prager, n = 3/2 xi/q
-                s[k] *= fac
+            tra = (a0 + a1 + a2) / 3.0
+            s0 = fac * x0 + a0 + (m - tra)
+            s1 = fac * x1 + a1 + (m - tra)
+            s2 = fac * x2 + a2 + (m - tra)
+            s3 = fac * x3 + a3
+            s4 = fac * x4 + a4
+            s5 = fac * x5 + a5
+            f = ck * dlam * 1.5 / qtr     # Prager, n = 3/2 xi/q
+            a0 += f * x0
+            a1 += f * x1
+            a2 += f * x2
+            a3 += f * x3
+            a4 += f * x4
+            a5 += f * x5
             eps_p[i] += dlam
-        if want_dep:
+            if want_dep:
+                # the flow direction 3/2 xi/q is that of the trial (radial return)
+                g = 1.5 * dlam / qtr
+                dep_out[i, 0] = g * x0
+                dep_out[i, 1] = g * x1
+                dep_out[i, 2] = g * x2
+                dep_out[i, 3] = g * x3
+                dep_out[i, 4] = g * x4
+                dep_out[i, 5] = g * x5
+        elif want_dep:
             for k in range(6):
                 dep_out[i, k] = 0.0
-            if dlam > 0.0:
-                qq = np.sqrt(1.5 * (s[0] * s[0] + s[1] * s[1] + s[2] * s[2]
-                                    + 2.0 * (s[3] * s[3] + s[4] * s[4] + s[5] * s[5])))
-                for k in range(6):
-                    dep_out[i, k] = 1.5 * dlam * s[k] / qq
         history[i, 7] = dlam
-        pw_old = (old[0] * d[0, 0] + old[1] * d[1, 1] + old[2] * d[2, 2]
-                  + old[3] * (d[0, 1] + d[1, 0]) + old[4] * (d[1, 2] + d[2, 1])
-                  + old[5] * (d[0, 2] + d[2, 0]))
-        pw_new = (sig[0] * d[0, 0] + sig[1] * d[1, 1] + sig[2] * d[2, 2]
-                  + sig[3] * (d[0, 1] + d[1, 0]) + sig[4] * (d[1, 2] + d[2, 1])
-                  + sig[5] * (d[0, 2] + d[2, 0]))
+        pw_old = o0 * d00 + o1 * d11 + o2 * d22 + o3 * d01 + o4 * d12 + o5 * d02
+        pw_new = s0 * d00 + s1 * d11 + s2 * d22 + s3 * d01 + s4 * d12 + s5 * d02
         e[i] += 0.5 * dt * (pw_old + pw_new) / rho[i]
-        for k in range(6):
-            stress[i, k] = sig[k]
-            history[i, k] = alp[k]
-        c_out[i] = np.sqrt((lam + 2.0 * mu) / rho[i])
+        stress[i, 0] = s0
+        stress[i, 1] = s1
+        stress[i, 2] = s2
+        stress[i, 3] = s3
+        stress[i, 4] = s4
+        stress[i, 5] = s5
+        history[i, 0] = a0
+        history[i, 1] = a1
+        history[i, 2] = a2
+        history[i, 3] = a3
+        history[i, 4] = a4
+        history[i, 5] = a5
+        c_out[i] = np.sqrt(pmod / rho[i])
