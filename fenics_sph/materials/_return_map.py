@@ -455,6 +455,252 @@ def return_map_point(t0, t1, t2, t3, t4, t5, an, ash, ma, mu3, mu4, mu5, sy, hp,
             fac * y4, fac * y5)
 
 
+@njit(cache=True, fastmath={"contract"})
+def return_map_eig(t0, t1, t2, t3, t4, t5, eig, ash, mu3, mu4, mu5, sy, hp, beta, kfac, B, nexp,
+                   phi, lam_n, tol, max_iter):
+    r""":func:`return_map_point` in the eigenbasis of ``M A`` (constant ``M`` per material).
+
+    The same closest-point return, the same Newton iteration on ``dlam`` and the same
+    iterates (to round-off), but ``(I + gam M A)^-1`` is diagonal in the basis ``V`` of
+    the generalised eigenproblem ``A v = l M^-1 v`` (``V^T M^-1 V = I``,
+    ``V^T A V = diag(l)``, hence ``M A V = V diag(l)``): with ``u = V^T M^-1 xi_tr``,
+
+    .. math:: \xi(\gamma) = V\,\mathrm{diag}\big(1/(1 + \gamma l_k)\big)\,u,\qquad
+              \sigma_{eq}^2(\gamma) = \tfrac32\sum_k l_k u_k^2 / (1 + \gamma l_k)^2
+              + \tfrac32\sum_{s} A_s \xi_{tr,s}^2 / (1 + \gamma \mu_s)^2,
+
+    so an iteration costs six divisions and a square root instead of a 3x3 solve, and
+    ``xi`` is formed once, at the end. Used when neither ``M`` (stiffness scale) nor the
+    Prager modulus depend on the strain rate (no tabulated law).
+
+    Args:
+        t0..t5: trial relative stress (material frame, Voigt).
+        eig: (21,) ``l`` (3), ``V`` (9, row-major) and ``P = V^T M^-1`` (9, row-major) of
+            the normal block (:meth:`ElasticPlastic._return_map_basis`).
+        ash: Hill shear diagonal (3-tuple). mu3..mu5: shear factors ``M_s A_s``.
+        sy, hp, beta, kfac, B, nexp, phi: hardening law at the step's rate (:func:`_flow`).
+        lam_n, tol, max_iter: as :func:`return_map_point`.
+
+    Returns:
+        (dlam, status, R, xi0, ..., xi5) as :func:`return_map_point`.
+    """
+    tm = (t0 + t1 + t2) / 3.0
+    t0 -= tm
+    t1 -= tm
+    t2 -= tm
+    l0 = eig[0]
+    l1 = eig[1]
+    l2 = eig[2]
+    u0 = eig[12] * t0 + eig[13] * t1 + eig[14] * t2
+    u1 = eig[15] * t0 + eig[16] * t1 + eig[17] * t2
+    u2 = eig[18] * t0 + eig[19] * t1 + eig[20] * t2
+    c0 = 1.5 * l0 * u0 * u0
+    c1 = 1.5 * l1 * u1 * u1
+    c2 = 1.5 * l2 * u2 * u2
+    c3 = 1.5 * ash[0] * t3 * t3
+    c4 = 1.5 * ash[1] * t4 * t4
+    c5 = 1.5 * ash[2] * t5 * t5
+    lo = 0.0
+    hi = np.inf
+    dlam = 0.0
+    status = STATUS_NOT_CONVERGED
+    R = 0.0
+    r0 = r1 = r2 = r3 = r4 = r5 = 1.0
+    res = np.inf
+    dl_eval = 0.0
+    for it in range(max_iter):
+        dl_eval = dlam
+        R, Rp = _flow(lam_n + dlam, sy, hp, beta, kfac, B, nexp, phi)
+        gam = 1.5 * dlam / R
+        dgam = 1.5 / R - 1.5 * dlam * Rp / (R * R)
+        r0 = 1.0 / (1.0 + gam * l0)
+        r1 = 1.0 / (1.0 + gam * l1)
+        r2 = 1.0 / (1.0 + gam * l2)
+        r3 = 1.0 / (1.0 + gam * mu3)
+        r4 = 1.0 / (1.0 + gam * mu4)
+        r5 = 1.0 / (1.0 + gam * mu5)
+        w0 = c0 * r0 * r0
+        w1 = c1 * r1 * r1
+        w2 = c2 * r2 * r2
+        w3 = c3 * r3 * r3
+        w4 = c4 * r4 * r4
+        w5 = c5 * r5 * r5
+        q2 = w0 + w1 + w2 + w3 + w4 + w5
+        q = np.sqrt(max(q2, 0.0))
+        res = q - R
+        if abs(res) <= tol * R:
+            status = STATUS_OK
+            break
+        # d q / d gam = (d q^2 / d gam) / (2 q)
+        if q > 0.0:
+            dq = -(w0 * l0 * r0 + w1 * l1 * r1 + w2 * l2 * r2 + w3 * mu3 * r3 + w4 * mu4 * r4
+                   + w5 * mu5 * r5) / q
+        else:
+            dq = 0.0
+        # Newton on F = R/q - 1 (see return_map_point)
+        F = R / q - 1.0 if q > 0.0 else np.inf
+        dF = (Rp * q - R * dq * dgam) / (q * q) if q > 0.0 else 0.0
+        if F < 0.0:
+            lo = dlam
+        else:
+            hi = dlam
+        new = dlam - F / dF if dF > 0.0 else -1.0
+        if not (lo < new < hi):
+            if hi < np.inf:
+                new = 0.5 * (lo + hi)
+            else:
+                new = 2.0 * lo + (res / R) * 1e-3 + 1e-30
+        if abs(new - dlam) <= 1e-15 * abs(dlam) and it > 2:
+            break
+        dlam = new
+    if status != STATUS_OK and abs(res) <= max(tol, 1e-9) * R:
+        status = STATUS_OK
+    fac = R / (res + R) if status == STATUS_OK else 1.0
+    # xi at the last evaluated gam, radially onto the surface
+    v0 = fac * r0 * u0
+    v1 = fac * r1 * u1
+    v2 = fac * r2 * u2
+    return (dl_eval, status, R, eig[3] * v0 + eig[4] * v1 + eig[5] * v2 + tm,
+            eig[6] * v0 + eig[7] * v1 + eig[8] * v2 + tm,
+            eig[9] * v0 + eig[10] * v1 + eig[11] * v2 + tm,
+            fac * r3 * t3, fac * r4 * t4, fac * r5 * t5)
+
+
+@njit(cache=True, fastmath={"contract"})
+def return_map_linear(t0, t1, t2, t3, t4, t5, eig, ash, mu3, mu4, mu5, R0, H, tol, max_iter):
+    r"""Closest-point return for linear hardening, iterated on ``gamma = 3/2 dlam / R``.
+
+    The equations of :func:`return_map_point` with ``R = R0 + H dlam`` (``H = dR/dlam``
+    constant): eliminating ``dlam = 2/3 gamma R`` gives ``R = R0 / (1 - 2/3 H gamma)`` and
+    the scalar equation
+
+    .. math:: G(\gamma) = R_0/\sigma_{eq}(\gamma) - 1 + \tfrac23 H\gamma = 0,
+
+    with ``sigma_eq(gamma)`` of :func:`return_map_eig` (the eigenbasis of ``M A``). ``G``
+    is increasing, exactly linear for von Mises (one step) and nearly linear for Hill48;
+    it is solved by Halley's method (``G''`` costs a few products here) from ``gamma = 0``,
+    bracketed, with bisection as a safeguard: one or two steps where the ``dlam`` Newton
+    of :func:`return_map_eig` takes three.
+
+    Args:
+        t0..t5, eig, ash, mu3..mu5: as :func:`return_map_eig`.
+        R0: radius at the start of the step (at the step's rate), Pa. H: ``dR/dlam``, Pa.
+        tol, max_iter: as :func:`return_map_point`.
+
+    Returns:
+        (dlam, status, R, xi0, ..., xi5) as :func:`return_map_point`.
+    """
+    tm = (t0 + t1 + t2) / 3.0
+    t0 -= tm
+    t1 -= tm
+    t2 -= tm
+    l0 = eig[0]
+    l1 = eig[1]
+    l2 = eig[2]
+    u0 = eig[12] * t0 + eig[13] * t1 + eig[14] * t2
+    u1 = eig[15] * t0 + eig[16] * t1 + eig[17] * t2
+    u2 = eig[18] * t0 + eig[19] * t1 + eig[20] * t2
+    c0 = 1.5 * l0 * u0 * u0
+    c1 = 1.5 * l1 * u1 * u1
+    c2 = 1.5 * l2 * u2 * u2
+    c3 = 1.5 * ash[0] * t3 * t3
+    c4 = 1.5 * ash[1] * t4 * t4
+    c5 = 1.5 * ash[2] * t5 * t5
+    a = 2.0 / 3.0 * H
+    lo = 0.0
+    hi = 1.0 / a if a > 0.0 else np.inf      # R > 0 needs gamma < 3/(2H)
+    gam = 0.0
+    status = STATUS_NOT_CONVERGED
+    R = R0
+    q = 0.0
+    res = np.inf
+    g_eval = 0.0
+    r0 = r1 = r2 = r3 = r4 = r5 = 1.0
+    for it in range(max_iter):
+        g_eval = gam
+        if it > 0:
+            r0 = 1.0 / (1.0 + gam * l0)
+            r1 = 1.0 / (1.0 + gam * l1)
+            r2 = 1.0 / (1.0 + gam * l2)
+            r3 = 1.0 / (1.0 + gam * mu3)
+            r4 = 1.0 / (1.0 + gam * mu4)
+            r5 = 1.0 / (1.0 + gam * mu5)
+        w0 = c0 * r0 * r0
+        w1 = c1 * r1 * r1
+        w2 = c2 * r2 * r2
+        w3 = c3 * r3 * r3
+        w4 = c4 * r4 * r4
+        w5 = c5 * r5 * r5
+        S = w0 + w1 + w2 + w3 + w4 + w5
+        q = np.sqrt(max(S, 0.0))
+        R = R0 / (1.0 - a * gam)
+        res = q - R
+        if not q > 0.0:
+            break
+        # S' = dS/dgam, S'' ; h = 1/q = S^-1/2
+        v0 = w0 * l0 * r0
+        v1 = w1 * l1 * r1
+        v2 = w2 * l2 * r2
+        v3 = w3 * mu3 * r3
+        v4 = w4 * mu4 * r4
+        v5 = w5 * mu5 * r5
+        S1 = -2.0 * (v0 + v1 + v2 + v3 + v4 + v5)
+        h = 1.0 / q
+        h3 = h * h * h
+        G = R0 * h - 1.0 + a * gam
+        G1 = -0.5 * R0 * h3 * S1 + a
+        if abs(res) <= tol * R:
+            # converged; one last Newton correction, applied to first order (its error is
+            # O(d^2) ~ (tol)^2: machine precision without another evaluation)
+            d = -G / G1
+            gam += d
+            r0 -= d * l0 * r0 * r0
+            r1 -= d * l1 * r1 * r1
+            r2 -= d * l2 * r2 * r2
+            r3 -= d * mu3 * r3 * r3
+            r4 -= d * mu4 * r4 * r4
+            r5 -= d * mu5 * r5 * r5
+            g_eval = gam
+            q = np.sqrt(c0 * r0 * r0 + c1 * r1 * r1 + c2 * r2 * r2 + c3 * r3 * r3
+                        + c4 * r4 * r4 + c5 * r5 * r5)
+            R = R0 / (1.0 - a * gam)
+            res = q - R
+            status = STATUS_OK
+            break
+        S2 = 6.0 * (v0 * l0 * r0 + v1 * l1 * r1 + v2 * l2 * r2 + v3 * mu3 * r3
+                    + v4 * mu4 * r4 + v5 * mu5 * r5)
+        G2 = R0 * h3 * (0.75 * h * h * S1 * S1 - 0.5 * S2)
+        if G < 0.0:
+            lo = gam
+        else:
+            hi = gam
+        den = 2.0 * G1 * G1 - G * G2
+        if den > 0.0 and G1 > 0.0:
+            new = gam - 2.0 * G * G1 / den
+        elif G1 > 0.0:
+            new = gam - G / G1
+        else:
+            new = -1.0
+        if not (lo < new < hi):
+            if hi < np.inf:
+                new = 0.5 * (lo + hi)
+            else:
+                new = 2.0 * lo + (res / R) * 1e-3 / max(l0, l1, l2, mu3, mu4, mu5) + 1e-300
+        if abs(new - gam) <= 1e-15 * abs(gam) and it > 2:
+            break
+        gam = new
+    if status != STATUS_OK and abs(res) <= max(tol, 1e-9) * R:
+        status = STATUS_OK
+    fac = R / q if (status == STATUS_OK and q > 0.0) else 1.0
+    v0 = fac * r0 * u0
+    v1 = fac * r1 * u1
+    v2 = fac * r2 * u2
+    return (g_eval * R / 1.5, status, R, eig[3] * v0 + eig[4] * v1 + eig[5] * v2 + tm,
+            eig[6] * v0 + eig[7] * v1 + eig[8] * v2 + tm,
+            eig[9] * v0 + eig[10] * v1 + eig[11] * v2 + tm,
+            fac * r3 * t3, fac * r4 * t4, fac * r5 * t5)
+
+
 # ------------------------------------------------------------------------------------------
 # the update of arrays of points
 # ------------------------------------------------------------------------------------------
@@ -482,7 +728,7 @@ def _principal_max(s0, s1, s2, s3, s4, s5):
 
 @njit(cache=True, parallel=True)
 def elastoplastic_update(stress, rho, e, eps_p, history, failed, D, W, dt,
-                         cn, cs, an, ash, hard, method, rate_kind, rate_params, tab,
+                         cn, cs, an, ash, eig, hard, method, rate_kind, rate_params, tab,
                          eos_kind, eos_params, rho0, spall_kind, spall_params, wave,
                          use_axes, iso_el, plastic, tol, max_iter, c_out, dep_out, status):
     r"""Stress update of ``n`` points: rotation, elastic predictor, return map, EOS, spall.
@@ -514,6 +760,7 @@ def elastoplastic_update(stress, rho, e, eps_p, history, failed, D, W, dt,
             ``eps_p`` holds the accumulated plastic multiplier (effective plastic strain).
         D, W: (n, 3, 3) rate of deformation and spin, 1/s. dt: s.
         cn, cs: orthotropic stiffness blocks (material frame, Pa). an, ash: Hill matrix.
+        eig: (21,) eigenbasis of the return map's ``M A`` (:func:`return_map_eig`).
         hard: (8,) hardening data (see :func:`flow_stress`; [5] failure strain or inf).
         method: 0 return map, 1 tangent stiffness.
         rate_kind, rate_params, tab: rate dependence (tab (5, m): rate, sigma_y, H', E,
@@ -537,14 +784,14 @@ def elastoplastic_update(stress, rho, e, eps_p, history, failed, D, W, dt,
     nchunk = (n + CHUNK - 1) // CHUNK
     for ic in prange(nchunk):
         _update_chunk(ic * CHUNK, min(n, (ic + 1) * CHUNK), stress, rho, e, eps_p, history,
-                      failed, D, W, dt, cn, cs, an, ash, hard, method, rate_kind,
+                      failed, D, W, dt, cn, cs, an, ash, eig, hard, method, rate_kind,
                       rate_params, tab, eos_kind, eos_params, rho0, spall_kind, spall_params,
                       wave, use_axes, iso_el, plastic, tol, max_iter, c_out, dep_out, status)
 
 
 @njit(cache=True, fastmath={"contract"})
 def _update_chunk(lo, hi, stress, rho, e, eps_p, history, failed, D, W, dt, cn, cs, an, ash,
-                  hard, method, rate_kind, rate_params, tab, eos_kind, eos_params, rho0,
+                  eig, hard, method, rate_kind, rate_params, tab, eos_kind, eos_params, rho0,
                   spall_kind, spall_params, wave, use_axes, iso_el, plastic, tol, max_iter,
                   c_out, dep_out, status):
     """Points ``lo <= i < hi`` of :func:`elastoplastic_update` (one thread's chunk)."""
@@ -565,7 +812,7 @@ def _update_chunk(lo, hi, stress, rho, e, eps_p, history, failed, D, W, dt, cn, 
     rp0 = rate_params[0]
     rp1 = rate_params[1]
     ck0 = 2.0 / 3.0 * (1.0 - beta) * hp0
-    ma0, mu30, mu40, mu50 = _ma_t(1.0, ck0, cnt, cst, ant, asht)
+    _, mu30, mu40, mu50 = _ma_t(1.0, ck0, cnt, cst, ant, asht)
     bound = wave[3]
     pmod = wave[0]
     gmax = wave[1]
@@ -692,11 +939,17 @@ def _update_chunk(lo, hi, stress, rho, e, eps_p, history, failed, D, W, dt, cn, 
                     if method == METHOD_RETURN_MAP:
                         if tabulated:
                             ma, mu3, mu4, mu5 = _ma_t(sc, ck, cnt, cst, ant, asht)
+                            dlam, st, R, x0, x1, x2, x3, x4, x5 = return_map_point(
+                                x0, x1, x2, x3, x4, x5, ant, asht, ma, mu3, mu4, mu5, sy, hp,
+                                beta, kfac, bexp, nexp, phi, lam_n, tol, max_iter)
+                        elif bexp == 0.0:
+                            dlam, st, R, x0, x1, x2, x3, x4, x5 = return_map_linear(
+                                x0, x1, x2, x3, x4, x5, eig, asht, mu30, mu40, mu50, R, Rp,
+                                tol, max_iter)
                         else:
-                            ma, mu3, mu4, mu5 = ma0, mu30, mu40, mu50
-                        dlam, st, R, x0, x1, x2, x3, x4, x5 = return_map_point(
-                            x0, x1, x2, x3, x4, x5, ant, asht, ma, mu3, mu4, mu5, sy, hp, beta,
-                            kfac, bexp, nexp, phi, lam_n, tol, max_iter)
+                            dlam, st, R, x0, x1, x2, x3, x4, x5 = return_map_eig(
+                                x0, x1, x2, x3, x4, x5, eig, asht, mu30, mu40, mu50, sy, hp,
+                                beta, kfac, bexp, nexp, phi, lam_n, tol, max_iter)
                         if st != STATUS_OK:
                             status[i] = st
                             continue

@@ -204,6 +204,7 @@ class ElasticPlastic(Material):
         self._an = np.ascontiguousarray(A[:3, :3]).ravel().copy()
         self._ash = np.array([A[3, 3], A[4, 4], A[5, 5]])
         self.hill_A = A
+        self._eig = self._return_map_basis()
         if rate is not None and not isinstance(rate, RateLaw):
             raise TypeError(f"rate must be a RateLaw (CowperSymonds, ...), got {rate!r}")
         if isinstance(rate, JohnsonCook) and self.beta != 1.0:
@@ -253,6 +254,25 @@ class ElasticPlastic(Material):
             self.rho0, c0, self.sigma_y if self.plastic else 1.0)
         self._eos_kind = -1 if eos is None else int(eos.kind)
         self._eos_params = np.zeros(1) if eos is None else np.asarray(eos.params, dtype=float)
+
+    def _return_map_basis(self) -> np.ndarray:
+        """Eigenbasis of the return map's ``M A`` (normal block), for the kernel.
+
+        ``M = C + C_k I`` (``C_k = 2/3 (1 - beta) H'``), ``A`` the Hill matrix: the
+        generalised symmetric eigenproblem ``A v = l M^-1 v`` gives ``V`` with
+        ``V^T M^-1 V = I`` and ``V^T A V = diag(l)``, so ``M A V = V diag(l)``. Returns
+        ``(l, V, V^T M^-1)`` flattened (21 values; see ``_return_map.return_map_eig``).
+        """
+        ck = 2.0 / 3.0 * (1.0 - self.beta) * self.hardening_modulus
+        M = self.stiffness[:3, :3] + ck * np.eye(3)
+        Minv = np.linalg.inv(0.5 * (M + M.T))
+        L = np.linalg.cholesky(0.5 * (Minv + Minv.T))       # M^-1 = L L^T
+        Li = np.linalg.inv(L)
+        An = self.hill_A[:3, :3]
+        lam, Y = np.linalg.eigh(Li @ An @ Li.T)
+        V = Li.T @ Y
+        lam = np.maximum(lam, 0.0)      # A is positive semi-definite (its null vector 1,1,1)
+        return np.concatenate([lam, V.ravel(), (V.T @ Minv).ravel()])
 
     # -- properties -----------------------------------------------------------------------
     @property
@@ -363,7 +383,7 @@ class ElasticPlastic(Material):
         status = np.zeros(n, dtype=np.int8)
         _rm.elastoplastic_update(
             state.stress, state.rho, state.e, state.eps_p, state.history, state.failed,
-            D, W, float(dt), self._cn, self._cs, self._an, self._ash, self._hard,
+            D, W, float(dt), self._cn, self._cs, self._an, self._ash, self._eig, self._hard,
             1 if self.method == "tangent_stiffness" else 0, self.rate.kind,
             self.rate.params, self._tab, self._eos_kind, self._eos_params, self.rho0,
             self._spall_kind, self._spall_params, self._wave, int(self.use_axes),
