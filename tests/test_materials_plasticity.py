@@ -188,18 +188,29 @@ def test_per_point_axes_and_aopt_vectors():
     assert np.allclose(f, m.yield_radius * (s / closed - 1.0), rtol=1e-12, atol=1e-3)
 
 
-def test_return_map_solves_backward_euler_equations():
+@pytest.mark.parametrize("law", ["linear", "power", "tabulated"])
+def test_return_map_solves_backward_euler_equations(law):
     """NumPy check of the discrete equations at random plastic points (orthotropic, axes):
 
     sigma = sigma_tr - dlam C g,  alpha = alpha_n + (1 - beta) C_k dlam n,
-    sigma_eq(sigma - alpha) = R(eps_p),  g = 3/2 A xi / sigma_eq (material frame).
+    sigma_eq(sigma - alpha) = R(eps_p, epsdot),  g = 3/2 A xi / sigma_eq (material frame),
+
+    for each of the kernel's three solvers: linear hardening (Halley on gamma in the
+    eigenbasis of M A), a Johnson-Cook power-law term (Newton on dlam in that basis), a
+    tabulated rate law (Newton on dlam with a 3x3 solve per iteration).
     """
     rng = np.random.default_rng(7)
     n = 64
-    beta, hp = 0.3, 667e6
+    beta, hp = (1.0 if law == "power" else 0.3), 667e6
+    opts = {}
+    if law == "power":
+        opts["rate"] = fm.JohnsonCook(B=200e6, n=0.3, C=0.02)
+    elif law == "tabulated":
+        opts["rate"] = fm.TabulatedRate([1.0, 1e3, 1e5], yield_stress=[360e6, 380e6, 420e6])
     Q = fm.rotation_about("z", 0.4) @ fm.rotation_about("x", 0.3)
     m = fm.Hill48((72e9, 66e9, 72e9), (0.36, 0.3025, 0.33), 2710.0, 360e6, hp, beta,
-                  R=3.444, P=0.612, Q_xy=0.821, shear_moduli=(28e9, 26e9, 27e9), axes=Q)
+                  R=3.444, P=0.612, Q_xy=0.821, shear_moduli=(28e9, 26e9, 27e9), axes=Q,
+                  **opts)
     st = m.create_state(n)
     dt = 1e-6
     D1 = rng.normal(size=(n, 3, 3)) * 5e3
@@ -237,7 +248,7 @@ def test_return_map_solves_backward_euler_equations():
     s_tr, sig, alp, alp0, dlam = s_tr[p], sig[p], alp[p], alp0[p], dlam[p]
     xi = sig - alp
     q = np.sqrt(1.5 * np.einsum("ni,ij,nj->n", xi, A, xi))
-    R = m.flow_stress(st.eps_p[p])
+    R = m.flow_stress(st.eps_p[p], st.history[p, 6])
     assert np.allclose(q, R, rtol=1e-10, atol=0)
     g = 1.5 * xi @ A.T / q[:, None]
     scale = np.abs(s_tr).max()
