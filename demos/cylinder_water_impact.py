@@ -331,7 +331,7 @@ if "mean" in probes:
     balance = float(np.max(np.abs(am - fm)) / np.max(np.abs(fm)))
 results = {
     "speed_m_s": V0, "mass_kg": M, "spacing_m": dp, "h_m": h, "t_end_s": t_end, "quick": quick,
-    "water_particles": water.n_owned, "cylinder": args.cylinder,
+    "water_particles": getattr(water, "n_global", water.n_owned), "cylinder": args.cylinder,
     "hexahedra": n_fe, "E_Pa": args.E if args.cylinder == "fe" else None,
     "K_over_rho0_C0^2": args.K, "form": args.form, "persistency": bool(args.persistency),
     "alpha": args.alpha, "courant": args.courant,
@@ -347,6 +347,11 @@ results = {
                                                           op=MPI.MAX),
     "contact_wall_s": getattr(contact, "timings", {}).get("total"),
 }
+# the water's owned particles of every rank (distributed over the ranks under MPI)
+no = water.n_owned
+pr = water.pressure if not callable(water.pressure) else water.pressure()
+xw = comm.gather(np.array(water.x[:no]), root=0)
+pw = comm.gather(np.asarray(pr)[:no].copy(), root=0)
 if comm.rank == 0:
     print(json.dumps(results, indent=1))
     import matplotlib
@@ -371,10 +376,9 @@ if comm.rank == 0:
     fig.tight_layout()
     fig.savefig(out / "acceleration.png", dpi=110)
     fig = plt.figure(figsize=(6, 5))
-    sel = np.abs(water.x[:, 2] - 0.25) < 0.5 * dp + 1e-9
-    pr = water.pressure if not callable(water.pressure) else water.pressure()
-    sc = plt.scatter(water.x[sel, 0], water.x[sel, 1], c=np.asarray(pr)[sel] / 1e3, s=8,
-                     cmap="coolwarm")
+    xw, pw = np.concatenate(xw), np.concatenate(pw)
+    sel = np.abs(xw[:, 2] - 0.25) < 0.5 * dp + 1e-9
+    sc = plt.scatter(xw[sel, 0], xw[sel, 1], c=pw[sel] / 1e3, s=8, cmap="coolwarm")
     plt.colorbar(sc, label="p [kPa]")
     plt.gca().set_aspect("equal")
     plt.title(f"water, section z = 25 cm at t = {sim.t * 1e3:.1f} ms")
