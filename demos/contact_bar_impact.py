@@ -91,10 +91,12 @@ sigma0 = rho * c * v0         # continuum compression, Pa
 # +
 def run(K_frac=0.05, form="smooth", alpha=0.0, beta=0.0, t_end=None, keep=False):
     def bar(x0, v, name):
+        # 50 particles a bar: kept whole on every rank (distribute=False), so the profiles
+        # and the interface layer below read every particle under mpirun too
         x = (x0 + (np.arange(N) + 0.5) * dp)[:, None]
         return fs.particles.ParticleBody(x, np.full_like(x, v), volumes=dp, h=dp, spacing=dp,
                                          material=steel, name=name, dim=1, alpha=alpha,
-                                         beta=beta)
+                                         beta=beta, distribute=False)
 
     a = bar(-L, v0, "left")             # end particles at -dp/2 and +dp/2: r = dp
     b = bar(0.0, -v0, "right")

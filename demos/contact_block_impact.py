@@ -64,9 +64,12 @@ LAYERS = args.layers
 
 # +
 def block(x0, v, name):
+    # kept whole on every rank (distribute=False): the contact-line layers below are
+    # chosen once by row, and the profiles read every particle, also under mpirun
     return fs.particles.ParticleBody.box([x0, 0.0], [x0 + nx * dp, ny * dp], dp,
                                          material=steel, h_factor=1.2, velocity=[v, 0.0],
-                                         name=name, alpha=args.alpha, beta=args.beta)
+                                         name=name, alpha=args.alpha, beta=args.beta,
+                                         distribute=False)
 
 
 left, right = block(-nx * dp, v0, "left"), block(0.0, -v0, "right")

@@ -59,9 +59,12 @@ alpha, beta = 0.2, 0.0
 
 # +
 def bar(x0, n, name):
+    # 100 particles: kept whole on every rank (distribute=False), so the profiles below
+    # read every particle under mpirun too
     x = (x0 + (np.arange(n) + 0.5) * dp)[:, None]
     return fs.particles.ParticleBody(x, volumes=dp, h=dp, spacing=dp, material=steel,
-                                     name=name, dim=1, alpha=alpha, beta=beta)
+                                     name=name, dim=1, alpha=alpha, beta=beta,
+                                     distribute=False)
 
 
 def drive(body):

@@ -107,6 +107,9 @@ def profile(body, x0):
     """(distance from the face at x0, velocity) sorted, on every rank."""
     if hasattr(body, "mesh"):
         x, v = _fe_line(body)
+    elif getattr(body, "distributed", False):   # each rank holds its own particles
+        x = np.concatenate(comm.allgather(body.x[:, 0]))
+        v = np.concatenate(comm.allgather(body.v[:, 0]))
     else:
         x, v = body.x[:, 0].copy(), body.v[:, 0].copy()
     o = np.argsort(x)
@@ -119,7 +122,10 @@ def mean_velocity(body):
         m = body.mass.x.array.reshape(-1, 2)[:nn, 0]
         mv = comm.allreduce(float(m @ body.v.x.array.reshape(-1, 2)[:nn, 0]), op=MPI.SUM)
         return mv / body.total_mass()
-    return float(body.momentum()[0] / body.m.sum())
+    m = float(body.m.sum())
+    if getattr(body, "distributed", False):
+        m = comm.allreduce(m, op=MPI.SUM)
+    return float(body.momentum()[0] / m)
 
 
 def pair(kinds, v_left, v_right, visc):

@@ -111,7 +111,7 @@ def test_fe_vertices_as_particles_momentum_and_ranks(comm):
 
     worst, peak, v_sph, p_fe = run(comm)
     assert peak > 0 and worst < 1e-12, (peak, worst)
-    if comm.size > 1 and hasattr(fs.particles.ParticleBody, "keep_replicated"):
+    if comm.size > 1:
         sph = _particle_block(0.01, 0.11, (-100.0, 0.0, 0.0), comm=comm)
         fs.Simulation([_fe_block(comm, 0.0), sph],
                       contact=fs.coupling.ContactPotential(K=1e9)).initialize()

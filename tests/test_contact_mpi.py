@@ -443,8 +443,6 @@ def test_distributed_sph_contact_matches_serial(comm, kind):
     migration), in contact with each other or with an FE body: 300 steps give the serial
     positions and velocities to 1e-10 and linear momentum to 1e-12 over all ranks; the
     contact pairs reached points of other ranks (halo copies were used)."""
-    if not hasattr(fs.particles.ParticleBody, "keep_replicated"):
-        pytest.skip("particle bodies are not distributed yet")
     steps = 300
     sim, a, b, contact, worst, peak, halo = _run_coupled(comm, kind, steps)
     assert peak > 0 and worst < 1e-12, (peak, worst)
