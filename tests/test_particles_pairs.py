@@ -113,6 +113,9 @@ def test_glue_kernels():
     y[3, 0] += 0.002
     assert not K.verlet_valid(y, x, h, h, 0.1)
     assert not K.verlet_valid(x, x, 1.06 * h, h, 0.1)
+    y = x.copy()
+    y[7, 1] = np.nan                            # a NaN position forces the rebuild (and its check)
+    assert not K.verlet_valid(y, x, h, h, 0.1)
     v = rng.normal(size=(50, 2))
     f = rng.normal(size=(50, 2))
     m = rng.uniform(1, 2, 50)

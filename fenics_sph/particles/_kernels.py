@@ -1575,7 +1575,8 @@ def verlet_valid(x, x_build, h, h_build, skin):
             dx = x[i, k] - x_build[i, k]
             r2 += dx * dx
         hb = h_build[i]
-        if r2 > lim * hb * hb or h[i] > (1.0 + 0.5 * skin) * hb:
+        # written so that a NaN position or h counts as moved (the rebuild then reports it)
+        if not (r2 <= lim * hb * hb and h[i] <= (1.0 + 0.5 * skin) * hb):
             bad += 1
     return bad == 0
 
