@@ -206,6 +206,10 @@ def test_particles_leave_a_rank_and_all_start_on_one_rank():
     counts = WORLD.allgather(body.n_owned)
     if WORLD.size > 1:
         assert max(counts) < n and body.n_rebalances >= 1
+    # the default imbalance: the flying block is re-bisected when it crowds a box
+    body, ref = run_both(translating_block)
+    assert_same_as_serial(body, ref)
+    assert body.n_rebalances >= 2        # the first bisection and at least one more
 
 
 @mpi3
@@ -344,3 +348,33 @@ def test_output_and_probe_match_serial(tmp_path_factory):
             for name in ("position", "velocity", "density", "pressure"):
                 a, b = f[k][name][...][order], g[k][name][...]
                 assert np.abs(a - b).max() <= 1e-10 * max(np.abs(b).max(), 1e-30), name
+
+
+@mpi3
+@parallel_only
+def test_checkpoint_restart_continues_bitwise_through_migrations(tmp_path_factory):
+    """A distributed dam break checkpointed mid-run and restarted in a new Simulation
+    continues bitwise (same ranks), with migrations before and after the checkpoint."""
+    root = Path(WORLD.bcast(str(tmp_path_factory.mktemp("pck")) if WORLD.rank == 0
+                            else None))
+
+    def build():
+        body = ParticleBody.box([0, 0], [0.1, 0.2], 0.01, material=water(),
+                                gravity=[0, -9.81], comm=WORLD, name="w")
+        body.symmetry_plane([0.0, 0.0], [0.0, 1.0])
+        body.symmetry_plane([0.0, 0.0], [1.0, 0.0])
+        return body, Simulation([body])
+    body, sim = build()
+    sim.run(1.0, max_steps=300)
+    m0 = body.n_migrations
+    sim.checkpoint(root / "ck.h5")
+    sim.run(1.0, max_steps=100)
+    assert m0 > 1 and body.n_migrations > m0   # (the first distribution counts as one)
+    body2, sim2 = build()
+    sim2.restart(root / "ck.h5")
+    sim2.run(1.0, max_steps=100)
+    assert sim2.step_count == sim.step_count and sim2.t == sim.t
+    assert np.array_equal(body2.gid, body.gid)
+    assert np.array_equal(body2.x, body.x) and np.array_equal(body2.v, body.v)
+    assert np.array_equal(body2.state.rho, body.state.rho)
+    assert body2.layout_version == body.layout_version
