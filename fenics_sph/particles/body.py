@@ -51,6 +51,16 @@ _PARTICLE_ARRAYS = ("x", "v", "a", "force", "m", "h", "h0", "spacing", "rho0", "
 _HALO_FIELDS = {"x": "d", "v": "d", "rho": 1, "h": 1, "c": 1, "stress": 6, "C": 9, "P": 9}
 
 
+def _state_slots(state) -> list[str]:
+    """The per-point array slots of a material state (of its class and every base)."""
+    out: list[str] = []
+    for cls in reversed(type(state).__mro__):
+        for k in cls.__dict__.get("__slots__", ()):
+            if k not in out:
+                out.append(k)
+    return out
+
+
 def _as_points(name: str, a, dim: int | None = None) -> np.ndarray:
     a = np.asarray(a, dtype=float)
     if a.ndim == 1:
@@ -274,6 +284,7 @@ class ParticleBody:
         self.gid = np.arange(n, dtype=np.int64)
         self._pmask = np.zeros((n, 0), dtype=bool)  # prescribed-velocity group members
         self._valid_at_xn = False   # the list was checked at x^n in this update_state
+        self._force_check = None    # (step, any rank bad) found by critical_dt
         # the halo (distributed bodies): static copies, then values of the last exchange
         self._halo: HaloPlan | None = None
         self._rcb: RCB | None = None
@@ -536,14 +547,14 @@ class ParticleBody:
     # ------------------------------------------------------------------------------------
     def _particle_arrays(self) -> list[np.ndarray]:
         return ([getattr(self, k) for k in _PARTICLE_ARRAYS]
-                + [getattr(self.state, k) for k in self.state.__slots__])
+                + [getattr(self.state, k) for k in _state_slots(self.state)])
 
     def _set_particle_arrays(self, arrays: list[np.ndarray]) -> None:
         na = len(_PARTICLE_ARRAYS)
         for k, a in zip(_PARTICLE_ARRAYS, arrays[:na]):
             setattr(self, k, np.ascontiguousarray(a))
         st = type(self.state).__new__(type(self.state))
-        for k, a in zip(self.state.__slots__, arrays[na:]):
+        for k, a in zip(_state_slots(self.state), arrays[na:]):
             setattr(st, k, np.ascontiguousarray(a))
         self.state = st
         self.n_owned = int(self.x.shape[0])
@@ -930,7 +941,9 @@ class ParticleBody:
                 msg = (f"body {self.name!r}: particle {self.gid[i]} has density "
                        f"{self.state.rho[i]:.3e} <= 0 at step {self.step}, "
                        f"t = {self.t:.6e} s")
-            self._agree(msg)
+            if not self.distributed:
+                self._agree(msg)
+            # (distributed: agreed on after the stress update, in one collective)
             if self.variable_h:
                 self.h[:] = self.h0 * (self.rho0 / self.state.rho) ** (1.0 / d)
         split_done = self.formulation == "updated" and self._pairs_once()
@@ -940,7 +953,10 @@ class ParticleBody:
         if not split_done:
             K.split_velocity_gradient(self.L, n, self.D, self.W)
         self.c[:] = self.material.update(self.state, self.D, self.W, dt)
-        self._check_state_finite(self.state.stress, "stress")
+        if self.formulation == "updated" and self.distributed:
+            self._agree(msg or self._finite_message(self.state.stress, "stress"))
+        else:
+            self._check_state_finite(self.state.stress, "stress")
         # the neighbour search and the halo exchanges inside this call are counted apart
         self.timings["density"] += (time.perf_counter() - t0
                                     - (self.timings["neighbours"] + self.timings["halo"]
@@ -1006,7 +1022,15 @@ class ParticleBody:
         if self.n_owned:
             dt = K.critical_dt(self.h, self.c, self.v, self.a, self.n_owned, self.dim,
                                self.courant)
-        return self.comm.allreduce(float(dt), op=MPI.MIN)
+        if not self.distributed:
+            return self.comm.allreduce(float(dt), op=MPI.MIN)
+        # with the time step: whether any rank has a bad force or a particle outside the
+        # domain at x^n (check_forces then needs no collective of its own when none has)
+        bad = K.first_nonfinite(self.force) >= 0 or self._outside_domain() >= 0
+        red = np.array([float(dt), -1.0 if bad else 0.0])
+        self.comm.Allreduce(MPI.IN_PLACE, red, op=MPI.MIN)
+        self._force_check = (self.step, red[1] < 0.0)
+        return float(red[0])
 
     def advance(self, dt_n: float, dt_next: float, t: float) -> None:
         """``a = f/m``, ``v^(n+1/2) = v^(n-1/2) + dt_n a``, prescribed velocities, XSPH and
@@ -1059,6 +1083,9 @@ class ParticleBody:
     def check_forces(self, step: int, t: float) -> None:
         """Raise SimulationError for a non-finite force or a particle outside the domain
         (on every rank, naming the particle by its global id)."""
+        known, self._force_check = self._force_check, None
+        if known is not None and known[0] == self.step and not known[1]:
+            return      # critical_dt found no rank with a bad force or an escaped particle
         i = int(K.first_nonfinite(self.force))
         msg = None
         if i >= 0:
@@ -1068,12 +1095,19 @@ class ParticleBody:
         if self.domain is not None:
             self._check_domain(step, t)
 
+    def _outside_domain(self) -> int:
+        """The first owned particle outside the domain, -1 if none (or no domain)."""
+        if self.domain is None:
+            return -1
+        lo, hi = self.domain
+        out = np.flatnonzero(np.any((self.x < lo) | (self.x > hi), axis=1))
+        return int(out[0]) if out.size else -1
+
     def _check_domain(self, step, t, error=None) -> None:
         lo, hi = self.domain
-        out = np.any((self.x < lo) | (self.x > hi), axis=1)
+        i = self._outside_domain()
         msg = None
-        if out.any():
-            i = int(np.flatnonzero(out)[0])
+        if i >= 0:
             msg = (f"body {self.name!r}: particle {self.gid[i]} at {self.x[i]} left the "
                    f"domain [{lo}, {hi}] at step {step}, t = {t:.6e} s")
         if error is not None:
@@ -1118,7 +1152,7 @@ class ParticleBody:
                 sc[k] = v
             elif v is None:
                 none_attrs.append(k)
-        for k in self.state.__slots__:
+        for k in _state_slots(self.state):
             d["state"][k] = np.array(getattr(self.state, k), copy=True)
         sc["has_nlist"] = self.nlist is not None
         sc["none_attrs"] = none_attrs
@@ -1151,7 +1185,7 @@ class ParticleBody:
         for k, arr in attrs.items():
             setattr(self, k, np.array(arr, copy=True))
         st = type(self.state).__new__(type(self.state))
-        for k in self.state.__slots__:
+        for k in _state_slots(self.state):
             arr = d["state"][k]
             cur = getattr(self.state, k)
             if arr.shape[0] != n or arr.shape[1:] != cur.shape[1:]:
