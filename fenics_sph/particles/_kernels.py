@@ -198,19 +198,53 @@ def bin_sources(xs, dim, lo, cell, ncell):
     return order, start
 
 
+@njit(cache=True)
+def cell_order(x, cell):
+    """A permutation of the rows of ``x`` (n, dim) that sorts them by cubic cells of side
+    ``cell`` (m; about the kernel support 2h): cell rows in x fastest, then y, then z, the
+    original order kept inside a cell. Rows reordered by it put a particle's neighbours
+    within a few cell rows of it, which the pair loops read from cache; on a shuffled
+    2D dam break the pair loops ran 1.5-1.65x slower than in this order (docs/sph.md).
+
+    The particle body does not reorder itself (its row order is owned by the MPI layer);
+    whoever owns the order applies ``order`` to every per-particle array at once.
+    Returns ``order`` (n,) int64.
+    """
+    n = x.shape[0]
+    dim = x.shape[1]
+    if n == 0:
+        return np.zeros(0, dtype=np.int64)
+    lo = np.zeros(3)
+    hi = np.zeros(3)
+    for d in range(dim):
+        lo[d] = x[0, d]
+        hi[d] = x[0, d]
+    for i in range(n):
+        for d in range(dim):
+            lo[d] = min(lo[d], x[i, d])
+            hi[d] = max(hi[d], x[i, d])
+    c = cell
+    while True:                          # at most 4 n + 64 cells (sparse sets)
+        total = 1.0
+        for d in range(dim):
+            total *= np.floor((hi[d] - lo[d]) / c) + 1.0
+        if total <= 4 * n + 64:
+            break
+        c *= 1.5
+    ncell = np.ones(3, dtype=np.int64)
+    for d in range(dim):
+        ncell[d] = int(np.floor((hi[d] - lo[d]) / c)) + 1
+    order, _ = bin_sources(x, dim, lo, c, ncell)
+    return order
+
+
 @njit(cache=True, parallel=True)
 def _search_pass(xq, hq, xs, hs, dim, hrule, radius, lo, cell, ncell, order, start,
-                 offsets, idx, fill):
+                 offsets, idx, fill, reach):
     """Count (``fill = False``) or write (``fill = True``) the neighbours of every query."""
     nq = xq.shape[0]
     for i in prange(nq):
-        q0, q1, q2 = _cell_of(xq[i], dim, lo, cell, ncell)
-        lo0 = max(q0 - 1, 0)
-        hi0 = min(q0 + 1, ncell[0] - 1)
-        lo1 = max(q1 - 1, 0)
-        hi1 = min(q1 + 1, ncell[1] - 1)
-        lo2 = max(q2 - 1, 0)
-        hi2 = min(q2 + 1, ncell[2] - 1)
+        lo0, hi0, lo1, hi1, lo2, hi2 = _block(xq[i], dim, lo, cell, ncell, reach)
         cnt = 0
         hi = hq[i]
         pos = offsets[i] if fill else 0
@@ -240,18 +274,19 @@ def _search_pass(xq, hq, xs, hs, dim, hrule, radius, lo, cell, ncell, order, sta
 
 
 @njit(cache=True, inline="always")
-def _block(xqi, dim, lo, cell, ncell):
-    """The cell-index ranges of the 3^dim block around the point ``xqi``."""
+def _block(xqi, dim, lo, cell, ncell, reach):
+    """The cell-index ranges of the (2 reach + 1)^dim block around the point ``xqi``
+    (unused dimensions have one cell)."""
     q0, q1, q2 = _cell_of(xqi, dim, lo, cell, ncell)
-    return (max(q0 - 1, 0), min(q0 + 1, ncell[0] - 1), max(q1 - 1, 0),
-            min(q1 + 1, ncell[1] - 1), max(q2 - 1, 0), min(q2 + 1, ncell[2] - 1))
+    return (max(q0 - reach, 0), min(q0 + reach, ncell[0] - 1), max(q1 - reach, 0),
+            min(q1 + reach, ncell[1] - 1), max(q2 - reach, 0), min(q2 + reach, ncell[2] - 1))
 
 
 @njit(cache=True, parallel=True)
-def _candidate_counts(xq, dim, lo, cell, ncell, start, cap):
+def _candidate_counts(xq, dim, lo, cell, ncell, start, cap, reach):
     """Upper bound of the neighbours of every query: the sources in its cell block."""
     for i in prange(xq.shape[0]):
-        lo0, hi0, lo1, hi1, lo2, hi2 = _block(xq[i], dim, lo, cell, ncell)
+        lo0, hi0, lo1, hi1, lo2, hi2 = _block(xq[i], dim, lo, cell, ncell, reach)
         cnt = 0
         for c2 in range(lo2, hi2 + 1):
             for c1 in range(lo1, hi1 + 1):
@@ -262,14 +297,14 @@ def _candidate_counts(xq, dim, lo, cell, ncell, start, cap):
 
 @njit(cache=True, parallel=True)
 def _search_buffered(xq, hq, xs_sorted, hs_sorted, order, dim, hrule, radius, lo, cell,
-                     ncell, start, capoff, buf, counts):
+                     ncell, start, capoff, buf, counts, reach):
     """One distance pass: the neighbours of query ``i`` into ``buf[capoff[i]:]``.
 
     The sources are read in cell order (``xs_sorted = xs[order]``), so the inner loop runs
     over contiguous memory; a row of cells in x is one contiguous range.
     """
     for i in prange(xq.shape[0]):
-        lo0, hi0, lo1, hi1, lo2, hi2 = _block(xq[i], dim, lo, cell, ncell)
+        lo0, hi0, lo1, hi1, lo2, hi2 = _block(xq[i], dim, lo, cell, ncell, reach)
         hi = hq[i]
         x0 = xq[i, 0]
         x1 = xq[i, 1] if dim > 1 else 0.0
@@ -312,12 +347,16 @@ def _sort_rows(offsets, idx):
 
 
 @njit(cache=True)
-def neighbour_search(xq, hq, xs, hs, dim, hrule, radius, max_cells_factor, sort_rows):
+def neighbour_search(xq, hq, xs, hs, dim, hrule, radius, max_cells_factor, sort_rows,
+                     reach=2):
     """All source points ``j`` with ``|xq_i - xs_j| < radius * h_ij``, for every query ``i``.
 
-    Cell linked list with cubic cells of side ``radius * max(h)`` (enlarged if the grid would
-    have more than ``max_cells_factor * n_sources + 64`` cells). O(N) work; the two
-    per-query passes run in parallel.
+    Cell linked list with cubic cells of side ``radius * max(h) / reach`` (enlarged if the
+    grid would have more than ``max_cells_factor * n_sources + 64`` cells); a query scans
+    the ``(2 reach + 1)^dim`` cells around its own. ``reach = 2`` (the default) scans
+    ``(5/6)^dim`` of the volume that ``reach = 1`` (3^dim cells of side ``radius max h``)
+    does: 30% fewer distance tests in 2D, 42% in 3D. O(N) work; the per-query passes run
+    in parallel.
 
     Returns:
         offsets (nq + 1,) int64 and idx (nnz,) int32: the CSR neighbour list (each row
@@ -342,7 +381,7 @@ def neighbour_search(xq, hq, xs, hs, dim, hrule, radius, max_cells_factor, sort_
         for d in range(dim):
             lo[d] = min(lo[d], xs[j, d])
             hi[d] = max(hi[d], xs[j, d])
-    cell = radius * hmax
+    cell = radius * hmax / reach
     ncell = np.ones(3, dtype=np.int64)
     limit = max_cells_factor * ns + 64
     while True:
@@ -358,7 +397,7 @@ def neighbour_search(xq, hq, xs, hs, dim, hrule, radius, max_cells_factor, sort_
     # one distance pass into a buffer bounded by the candidate counts, unless that buffer
     # would be large (dense 3D sets): then count and fill in two distance passes
     cap = np.zeros(nq + 1, dtype=np.int64)
-    _candidate_counts(xq, dim, lo, cell, ncell, start, cap)
+    _candidate_counts(xq, dim, lo, cell, ncell, start, cap, reach)
     for i in range(nq):
         cap[i + 1] += cap[i]
     if cap[nq] <= 64 * 1024 * 1024:
@@ -372,7 +411,7 @@ def neighbour_search(xq, hq, xs, hs, dim, hrule, radius, max_cells_factor, sort_
         buf = np.empty(cap[nq], dtype=np.int32)
         counts = np.empty(nq, dtype=np.int64)
         _search_buffered(xq, hq, xs_sorted, hs_sorted, order, dim, hrule, radius, lo, cell,
-                         ncell, start, cap, buf, counts)
+                         ncell, start, cap, buf, counts, reach)
         for i in range(nq):
             offsets[i + 1] = offsets[i] + counts[i]
         idx = np.empty(offsets[nq], dtype=np.int32)
@@ -382,12 +421,12 @@ def neighbour_search(xq, hq, xs, hs, dim, hrule, radius, max_cells_factor, sort_
         return offsets, idx
     dummy = np.zeros(0, dtype=np.int32)
     _search_pass(xq, hq, xs, hs, dim, hrule, radius, lo, cell, ncell, order, start,
-                 offsets, dummy, False)
+                 offsets, dummy, False, reach)
     for i in range(nq):
         offsets[i + 1] += offsets[i]
     idx = np.empty(offsets[nq], dtype=np.int32)
     _search_pass(xq, hq, xs, hs, dim, hrule, radius, lo, cell, ncell, order, start,
-                 offsets, idx, True)
+                 offsets, idx, True, reach)
     if sort_rows:
         _sort_rows(offsets, idx)
     return offsets, idx
@@ -1044,7 +1083,7 @@ def critical_dt(h, c, v, a, n_owned, dim, courant):
 # dimension (``dim`` is a literal inside ``_sr_rows``/``_mom_rows``), so the 2D loops carry
 # no third component.
 # ---------------------------------------------------------------------------------------
-@njit(cache=True, inline="always")
+@njit(cache=True, inline="always", fastmath={"contract"})
 def _fw_pair(kind, dim, r2, hij):
     """``(dW/dr)/r`` (1/m^(dim+2)) of a pair at squared distance ``r2 > 0`` with pair
     smoothing length ``hij``, with one division: ``dd = 1/(r h)`` gives ``1/h = r dd``,
@@ -1105,67 +1144,68 @@ def _even_chunks(n_owned, nchunk):
     return bounds
 
 
-@njit(cache=True, inline="always")
-def _sr_rows(x, v, V, m, h, offsets, idx, lo, hi, n_owned, dim, kind, hrule, B):
+@njit(cache=True, inline="always", fastmath={"contract"})
+def _sr_rows(P, offsets, idx, lo, hi, n_owned, dim, kind, hrule, B):
     """Strain-rate pair loop over the rows ``lo <= i < hi`` into ``B`` ((n_owned, dim^2 +
-    1): ``L[a, b]`` at ``a dim + b``, the continuity rate last). ``dim`` is a literal at
-    every call site, so the loop is specialised per dimension."""
+    1): ``L[a, b]`` at ``a dim + b``, the continuity rate last). ``P`` packs every row's
+    ``x, v, h, V = m/rho, m`` (one cache line per neighbour instead of five arrays).
+    ``dim`` is a literal at every call site, so the loop is specialised per dimension."""
     nl = dim * dim
     for i in range(lo, hi):
-        xi0 = x[i, 0]
-        xi1 = x[i, 1] if dim > 1 else 0.0
-        xi2 = x[i, 2] if dim > 2 else 0.0
-        vi0 = v[i, 0]
-        vi1 = v[i, 1] if dim > 1 else 0.0
-        vi2 = v[i, 2] if dim > 2 else 0.0
-        hi_ = h[i]
-        Vi = V[i]
-        mi = m[i]
+        xi0 = P[i, 0]
+        xi1 = P[i, 1] if dim > 1 else 0.0
+        xi2 = P[i, 2] if dim > 2 else 0.0
+        vi0 = P[i, dim]
+        vi1 = P[i, dim + 1] if dim > 1 else 0.0
+        vi2 = P[i, dim + 2] if dim > 2 else 0.0
+        hi_ = P[i, 2 * dim]
+        Vi = P[i, 2 * dim + 1]
+        mi = P[i, 2 * dim + 2]
         l00 = l01 = l02 = l10 = l11 = l12 = l20 = l21 = l22 = 0.0
         dr = 0.0
         for p in range(offsets[i], offsets[i + 1]):
             j = idx[p]
             if j <= i:
                 continue
-            dx0 = xi0 - x[j, 0]
+            dx0 = xi0 - P[j, 0]
             r2 = dx0 * dx0
             dx1 = 0.0
             dx2 = 0.0
             if dim > 1:
-                dx1 = xi1 - x[j, 1]
+                dx1 = xi1 - P[j, 1]
                 r2 += dx1 * dx1
             if dim > 2:
-                dx2 = xi2 - x[j, 2]
+                dx2 = xi2 - P[j, 2]
                 r2 += dx2 * dx2
-            hij = pair_h(hrule, hi_, h[j])
+            hij = pair_h(hrule, hi_, P[j, 2 * dim])
             if r2 >= 4.0 * hij * hij or r2 == 0.0:
                 continue
             fw = _fw_pair(kind, dim, r2, hij)
             g0 = fw * dx0
-            dv0 = v[j, 0] - vi0
+            dv0 = P[j, dim] - vi0
             vg = dv0 * g0
             t00 = dv0 * g0
             g1 = g2 = dv1 = dv2 = 0.0
             t01 = t10 = t11 = t02 = t12 = t20 = t21 = t22 = 0.0
             if dim > 1:
                 g1 = fw * dx1
-                dv1 = v[j, 1] - vi1
+                dv1 = P[j, dim + 1] - vi1
                 vg += dv1 * g1
                 t01 = dv0 * g1
                 t10 = dv1 * g0
                 t11 = dv1 * g1
             if dim > 2:
                 g2 = fw * dx2
-                dv2 = v[j, 2] - vi2
+                dv2 = P[j, dim + 2] - vi2
                 vg += dv2 * g2
                 t02 = dv0 * g2
                 t12 = dv1 * g2
                 t20 = dv2 * g0
                 t21 = dv2 * g1
                 t22 = dv2 * g2
-            Vj = V[j]
+            Vj = P[j, 2 * dim + 1]
             l00 += Vj * t00
-            dr -= m[j] * vg
+            dr -= P[j, 2 * dim + 2] * vg
             if dim > 1:
                 l01 += Vj * t01
                 l10 += Vj * t10
@@ -1209,7 +1249,7 @@ def _sr_rows(x, v, V, m, h, offsets, idx, lo, hi, n_owned, dim, kind, hrule, B):
             B[i, 8] += l22
 
 
-@njit(cache=True, parallel=True)
+@njit(cache=True, parallel=True, fastmath={"contract"})
 def strain_rate_pairs(x, v, m, rho, h, offsets, idx, n_owned, dim, kind, hrule, nchunk, L,
                       drho, D, W, bounds=None):
     r""":func:`strain_rate` (plain gradient) evaluating each pair once, and the split
@@ -1224,9 +1264,14 @@ def strain_rate_pairs(x, v, m, rho, h, offsets, idx, n_owned, dim, kind, hrule, 
     chunks' row bounds (default :func:`pair_chunks`).
     """
     n = x.shape[0]
-    V = np.empty(n)
+    P = np.empty((n, 2 * dim + 3))
     for j in prange(n):
-        V[j] = m[j] / rho[j]
+        for k in range(dim):
+            P[j, k] = x[j, k]
+            P[j, dim + k] = v[j, k]
+        P[j, 2 * dim] = h[j]
+        P[j, 2 * dim + 1] = m[j] / rho[j]
+        P[j, 2 * dim + 2] = m[j]
     if bounds is None:
         bnd = pair_chunks(offsets, idx, n_owned, nchunk)
     else:
@@ -1239,14 +1284,11 @@ def strain_rate_pairs(x, v, m, rho, h, offsets, idx, n_owned, dim, kind, hrule, 
             for k in range(nb):
                 B[i, k] = 0.0
         if dim == 1:
-            _sr_rows(x, v, V, m, h, offsets, idx, bnd[t], bnd[t + 1], n_owned, 1, kind,
-                     hrule, B)
+            _sr_rows(P, offsets, idx, bnd[t], bnd[t + 1], n_owned, 1, kind, hrule, B)
         elif dim == 2:
-            _sr_rows(x, v, V, m, h, offsets, idx, bnd[t], bnd[t + 1], n_owned, 2, kind,
-                     hrule, B)
+            _sr_rows(P, offsets, idx, bnd[t], bnd[t + 1], n_owned, 2, kind, hrule, B)
         else:
-            _sr_rows(x, v, V, m, h, offsets, idx, bnd[t], bnd[t + 1], n_owned, 3, kind,
-                     hrule, B)
+            _sr_rows(P, offsets, idx, bnd[t], bnd[t + 1], n_owned, 3, kind, hrule, B)
     for i in prange(n_owned):
         acc = np.zeros(10)
         for t in range(nchunk):
@@ -1264,29 +1306,30 @@ def strain_rate_pairs(x, v, m, rho, h, offsets, idx, n_owned, dim, kind, hrule, 
         drho[i] = acc[nb - 1]
 
 
-@njit(cache=True, inline="always")
-def _mom_rows(x, v, m, rho, h, c, A, offsets, idx, lo, hi, n_owned, dim, kind, hrule,
-              alpha, beta, B):
+@njit(cache=True, inline="always", fastmath={"contract"})
+def _mom_rows(P, offsets, idx, lo, hi, n_owned, dim, kind, hrule, alpha, beta, B):
     """Momentum pair loop over the rows ``lo <= i < hi`` into ``B`` ((n_owned, dim + 1):
-    the force, then the viscous heating). ``A`` holds ``sigma/rho^2`` compactly: 1D (xx),
-    2D (xx, yy, xy), 3D Voigt. ``dim`` is a literal at every call site."""
+    the force, then the viscous heating). ``P`` packs every row's ``x, v, h, c, rho, m``
+    and ``A = sigma/rho^2`` compactly (1D xx; 2D xx, yy, xy; 3D Voigt) from column
+    ``2 dim + 4`` (one or two cache lines per neighbour instead of seven arrays). ``dim``
+    is a literal at every call site."""
     for i in range(lo, hi):
-        xi0 = x[i, 0]
-        xi1 = x[i, 1] if dim > 1 else 0.0
-        xi2 = x[i, 2] if dim > 2 else 0.0
-        vi0 = v[i, 0]
-        vi1 = v[i, 1] if dim > 1 else 0.0
-        vi2 = v[i, 2] if dim > 2 else 0.0
-        sxx = A[i, 0]
-        syy = A[i, 1] if dim > 1 else 0.0
-        sxy = A[i, 2] if dim == 2 else (A[i, 3] if dim == 3 else 0.0)
-        szz = A[i, 2] if dim == 3 else 0.0
-        syz = A[i, 4] if dim == 3 else 0.0
-        szx = A[i, 5] if dim == 3 else 0.0
-        hi_ = h[i]
-        ci = c[i]
-        rhoi = rho[i]
-        mi = m[i]
+        xi0 = P[i, 0]
+        xi1 = P[i, 1] if dim > 1 else 0.0
+        xi2 = P[i, 2] if dim > 2 else 0.0
+        vi0 = P[i, dim]
+        vi1 = P[i, dim + 1] if dim > 1 else 0.0
+        vi2 = P[i, dim + 2] if dim > 2 else 0.0
+        sxx = P[i, 2 * dim + 4]
+        syy = P[i, 2 * dim + 4 + 1] if dim > 1 else 0.0
+        sxy = P[i, 2 * dim + 4 + 2] if dim == 2 else (P[i, 2 * dim + 4 + 3] if dim == 3 else 0.0)
+        szz = P[i, 2 * dim + 4 + 2] if dim == 3 else 0.0
+        syz = P[i, 2 * dim + 4 + 4] if dim == 3 else 0.0
+        szx = P[i, 2 * dim + 4 + 5] if dim == 3 else 0.0
+        hi_ = P[i, 2 * dim]
+        ci = P[i, 2 * dim + 1]
+        rhoi = P[i, 2 * dim + 2]
+        mi = P[i, 2 * dim + 3]
         f0 = 0.0
         f1 = 0.0
         f2 = 0.0
@@ -1295,61 +1338,62 @@ def _mom_rows(x, v, m, rho, h, c, A, offsets, idx, lo, hi, n_owned, dim, kind, h
             j = idx[p]
             if j <= i:
                 continue
-            dx0 = xi0 - x[j, 0]
+            dx0 = xi0 - P[j, 0]
             r2 = dx0 * dx0
             dx1 = 0.0
             dx2 = 0.0
             if dim > 1:
-                dx1 = xi1 - x[j, 1]
+                dx1 = xi1 - P[j, 1]
                 r2 += dx1 * dx1
             if dim > 2:
-                dx2 = xi2 - x[j, 2]
+                dx2 = xi2 - P[j, 2]
                 r2 += dx2 * dx2
-            hij = pair_h(hrule, hi_, h[j])
+            hij = pair_h(hrule, hi_, P[j, 2 * dim])
             if r2 >= 4.0 * hij * hij or r2 == 0.0:
                 continue
             fw = _fw_pair(kind, dim, r2, hij)
-            dv0 = vi0 - v[j, 0]
+            dv0 = vi0 - P[j, dim]
             vx = dv0 * dx0
             dv1 = dv2 = g1 = g2 = p1 = p2 = 0.0
             if dim > 1:
-                dv1 = vi1 - v[j, 1]
+                dv1 = vi1 - P[j, dim + 1]
                 vx += dv1 * dx1
             if dim > 2:
-                dv2 = vi2 - v[j, 2]
+                dv2 = vi2 - P[j, dim + 2]
                 vx += dv2 * dx2
-            pi = 0.0
-            if vx < 0.0:
-                mu = hij * vx / (r2 + 0.01 * hij * hij)
-                pi = ((-alpha * 0.5 * (ci + c[j]) * mu + beta * mu * mu)
-                      / (0.5 * (rhoi + rho[j])))
+            # Pi_ij = (-alpha c_ij mu + beta mu^2)/rho_ij with mu = h v.x/(r^2 + 0.01 h^2)
+            # when approaching: as (-alpha c_ij + beta rho_ij mu') mu', mu' = mu/rho_ij, with
+            # one division and no branch (mu' = 0 when receding)
+            rij = 0.5 * (rhoi + P[j, 2 * dim + 2])
+            mu = hij * min(vx, 0.0) / ((r2 + 0.01 * hij * hij) * rij)
+            pi = (-alpha * 0.5 * (ci + P[j, 2 * dim + 1]) + beta * rij * mu) * mu
             g0 = fw * dx0
-            mm = mi * m[j]
-            axx = sxx + A[j, 0] - pi
+            mm = mi * P[j, 2 * dim + 3]
+            axx = sxx + P[j, 2 * dim + 4] - pi
             if dim == 1:
                 p0 = mm * (axx * g0)
                 hv = 0.5 * pi * (dv0 * g0)
             elif dim == 2:
                 g1 = fw * dx1
-                ayy = syy + A[j, 1] - pi
-                axy = sxy + A[j, 2]
+                ayy = syy + P[j, 2 * dim + 4 + 1] - pi
+                axy = sxy + P[j, 2 * dim + 4 + 2]
                 p0 = mm * (axx * g0 + axy * g1)
                 p1 = mm * (axy * g0 + ayy * g1)
                 hv = 0.5 * pi * (dv0 * g0 + dv1 * g1)
             else:
                 g1 = fw * dx1
                 g2 = fw * dx2
-                ayy = syy + A[j, 1] - pi
-                azz = szz + A[j, 2] - pi
-                axy = sxy + A[j, 3]
-                ayz = syz + A[j, 4]
-                azx = szx + A[j, 5]
+                ayy = syy + P[j, 2 * dim + 4 + 1] - pi
+                azz = szz + P[j, 2 * dim + 4 + 2] - pi
+                axy = sxy + P[j, 2 * dim + 4 + 3]
+                ayz = syz + P[j, 2 * dim + 4 + 4]
+                azx = szx + P[j, 2 * dim + 4 + 5]
                 p0 = mm * (axx * g0 + axy * g1 + azx * g2)
                 p1 = mm * (axy * g0 + ayy * g1 + ayz * g2)
                 p2 = mm * (azx * g0 + ayz * g1 + azz * g2)
                 hv = 0.5 * pi * (dv0 * g0 + dv1 * g1 + dv2 * g2)
             f0 += p0
-            de += m[j] * hv
+            de += P[j, 2 * dim + 3] * hv
             if dim > 1:
                 f1 += p1
             if dim > 2:
@@ -1369,7 +1413,7 @@ def _mom_rows(x, v, m, rho, h, c, A, offsets, idx, lo, hi, n_owned, dim, kind, h
             B[i, 2] += f2
 
 
-@njit(cache=True, parallel=True)
+@njit(cache=True, parallel=True, fastmath={"contract"})
 def momentum_pairs(x, v, m, rho, h, c, stress, offsets, idx, n_owned, dim, kind, hrule,
                    alpha, beta, nchunk, force, dedt, bounds=None):
     r""":func:`momentum` (plain gradient) evaluating each pair once: the pair force is
@@ -1379,18 +1423,26 @@ def momentum_pairs(x, v, m, rho, h, c, stress, offsets, idx, n_owned, dim, kind,
     :func:`strain_rate_pairs`."""
     n = x.shape[0]
     na = 1 if dim == 1 else (3 if dim == 2 else 6)
-    A = np.empty((n, na))
+    a0 = 2 * dim + 4
+    P = np.empty((n, a0 + na))
     for j in prange(n):
+        for k in range(dim):
+            P[j, k] = x[j, k]
+            P[j, dim + k] = v[j, k]
+        P[j, 2 * dim] = h[j]
+        P[j, 2 * dim + 1] = c[j]
+        P[j, 2 * dim + 2] = rho[j]
+        P[j, 2 * dim + 3] = m[j]
         rj2 = 1.0 / (rho[j] * rho[j])
         if dim == 1:
-            A[j, 0] = stress[j, 0] * rj2
+            P[j, a0] = stress[j, 0] * rj2
         elif dim == 2:
-            A[j, 0] = stress[j, 0] * rj2
-            A[j, 1] = stress[j, 1] * rj2
-            A[j, 2] = stress[j, 3] * rj2
+            P[j, a0] = stress[j, 0] * rj2
+            P[j, a0 + 1] = stress[j, 1] * rj2
+            P[j, a0 + 2] = stress[j, 3] * rj2
         else:
             for k in range(6):
-                A[j, k] = stress[j, k] * rj2
+                P[j, a0 + k] = stress[j, k] * rj2
     if bounds is None:
         bnd = pair_chunks(offsets, idx, n_owned, nchunk)
     else:
@@ -1403,14 +1455,14 @@ def momentum_pairs(x, v, m, rho, h, c, stress, offsets, idx, n_owned, dim, kind,
             for k in range(nb):
                 B[i, k] = 0.0
         if dim == 1:
-            _mom_rows(x, v, m, rho, h, c, A, offsets, idx, bnd[t], bnd[t + 1], n_owned, 1,
-                      kind, hrule, alpha, beta, B)
+            _mom_rows(P, offsets, idx, bnd[t], bnd[t + 1], n_owned, 1, kind, hrule, alpha,
+                      beta, B)
         elif dim == 2:
-            _mom_rows(x, v, m, rho, h, c, A, offsets, idx, bnd[t], bnd[t + 1], n_owned, 2,
-                      kind, hrule, alpha, beta, B)
+            _mom_rows(P, offsets, idx, bnd[t], bnd[t + 1], n_owned, 2, kind, hrule, alpha,
+                      beta, B)
         else:
-            _mom_rows(x, v, m, rho, h, c, A, offsets, idx, bnd[t], bnd[t + 1], n_owned, 3,
-                      kind, hrule, alpha, beta, B)
+            _mom_rows(P, offsets, idx, bnd[t], bnd[t + 1], n_owned, 3, kind, hrule, alpha,
+                      beta, B)
     for i in prange(n_owned):
         a0 = 0.0
         a1 = 0.0
