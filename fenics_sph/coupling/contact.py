@@ -127,6 +127,13 @@ class ContactPotential:
             raise ValueError(f"bodies in contact have different dimensions {sorted(dims)}")
         self.comm = bodies[0].comm
         comm = self.comm
+        # FE bodies with symmetry planes: images of the points within reach of a plane
+        hs = [p.arrays()[5] for p in self._points.values()]
+        hmax = comm.allreduce(max((float(np.max(h)) if len(h) else 0.0 for h in hs),
+                                  default=0.0), op=MPI.MAX)
+        for p in self._points.values():
+            if hasattr(p, "mirror"):
+                p.mirror(1.5 * 2.0 * hmax)
         for nm, p in self._points.items():
             same = MPI.Comm.Compare(comm, p.body.comm) in (MPI.IDENT, MPI.CONGRUENT)
             if p.distributed and not same:

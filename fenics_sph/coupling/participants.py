@@ -131,8 +131,63 @@ class FEVertexPoints:
         self.spacing = tot[nodes] / cnt[nodes]
         self.h = self.spacing.copy()
 
+        # mirror images across the body's symmetry planes (see mirror()); none until set
+        self._n_real = self.n
+        self._img_src = np.zeros(0, dtype=np.int64)
+        self._img_R = np.zeros((0, self.dim, self.dim))
+        self._img_b = np.zeros((0, self.dim))
+
+    def mirror(self, reach: float) -> int:
+        """Add mirror images of the points within ``reach`` (m) of the body's symmetry
+        planes (``ExplicitBody.symmetry_plane``), also of images across the other planes
+        (corners), so that a symmetric model's contact sees the mirrored half: a point on
+        a plane carries half a vertex's lumped mass, and with its image the pair force is
+        that of the whole vertex; the force on an image is reflected back onto its source
+        vertex. Images keep their source's volume, spacing and smoothing length.
+
+        The plane's position is the mean of ``X . n`` over its nodes (a flat plane).
+        Collective. Returns the number of local images.
+        """
+        b = self.body
+        g = self.dim
+        planes = [bc for bc in getattr(b, "_bcs", []) if bc.kind == "symmetry"]
+        if not planes or self.n != self._n_real:
+            return int(self.n - self._n_real)
+        X = b._X0_nodes[self.nodes, :g]
+        src = np.zeros(0, dtype=np.int64)
+        R_all = np.zeros((0, g, g))
+        b_all = np.zeros((0, g))
+        for bc in planes:
+            nrm = np.asarray(bc.normal, dtype=float)[:g]
+            on = b._X0_nodes[np.asarray(bc.nodes, dtype=np.int64), :g] @ nrm
+            tot = b.comm.allreduce(np.array([on.sum(), float(on.size)]), op=MPI.SUM)
+            if tot[1] == 0.0:
+                continue
+            c = tot[0] / tot[1]
+            R = np.eye(g) - 2.0 * np.outer(nrm, nrm)
+            off = 2.0 * c * nrm
+            X_img = np.einsum("kij,kj->ki", R_all, X[src]) + b_all if src.size else X[:0]
+            near_real = np.flatnonzero(np.abs(X @ nrm - c) < reach)
+            near_img = np.flatnonzero(np.abs(X_img @ nrm - c) < reach)
+            src = np.concatenate([src, near_real, src[near_img]])
+            R_all = np.concatenate([R_all, np.broadcast_to(R, (near_real.size, g, g)),
+                                    np.einsum("ij,kjl->kil", R, R_all[near_img])])
+            b_all = np.concatenate([b_all, np.broadcast_to(off, (near_real.size, g)),
+                                    b_all[near_img] @ R.T + off])
+        self._img_src = src
+        self._img_R = np.ascontiguousarray(R_all)
+        self._img_b = np.ascontiguousarray(b_all)
+        n_real = self._n_real
+        self.n = n_real + src.size
+        # unique negative ids for the images, apart per rank (the FE layout never changes)
+        ids = -1 - np.arange(src.size, dtype=np.int64) - (np.int64(b.comm.rank) << 40)
+        self._gid = np.concatenate([self._gid[:n_real], ids])
+        self.spacing = np.concatenate([self.spacing[:n_real], self.spacing[src]])
+        self.h = np.concatenate([self.h[:n_real], self.h[src]])
+        return int(src.size)
+
     def gid(self) -> np.ndarray:
-        """Global node indices of the local points."""
+        """Global node indices of the local points (images: unique negative ids)."""
         return self._gid
 
     def arrays(self):
@@ -142,12 +197,24 @@ class FEVertexPoints:
         x = b._X0_nodes[nodes, :g] + b.u.x.array.reshape(-1, g)[nodes]
         v = b.v.x.array.reshape(-1, g)[nodes]
         m = b.mass.x.array.reshape(-1, g)[nodes, 0]
+        if self._img_src.size:
+            s = self._img_src
+            x = np.concatenate([x, np.einsum("kij,kj->ki", self._img_R, x[s]) + self._img_b])
+            v = np.concatenate([v, np.einsum("kij,kj->ki", self._img_R, v[s])])
+            m = np.concatenate([m, m[s]])
         return x, v, m / b.material.rho0, m, self.spacing, self.h
 
     def add_forces(self, f) -> None:
         g = self.dim
         fb = self.body.force.x.array.reshape(-1, g)
-        fb[self.nodes] += f
+        n_real = self._n_real
+        fb[self.nodes] += f[:n_real]
+        if self._img_src.size:
+            # the force on an image, reflected, acts on its source vertex
+            folded = np.zeros((n_real, g))
+            np.add.at(folded, self._img_src,
+                      np.einsum("kji,kj->ki", self._img_R, f[n_real:]))
+            fb[self.nodes] += folded
 
 
 def contact_points(body):
