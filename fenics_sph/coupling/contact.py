@@ -131,9 +131,13 @@ class ContactPotential:
         hs = [p.arrays()[5] for p in self._points.values()]
         hmax = comm.allreduce(max((float(np.max(h)) if len(h) else 0.0 for h in hs),
                                   default=0.0), op=MPI.MAX)
-        for p in self._points.values():
-            if hasattr(p, "mirror"):
-                p.mirror(1.5 * 2.0 * hmax)
+        fe = {nm for nm, p in self._points.items() if hasattr(p, "mirror")}
+        for nm in fe:
+            # against particle and rigid bodies only: their own mirrors (ghosts) take no
+            # part in the contact, so the images stand for the pairs across the plane;
+            # two mirrored FE bodies would count those pairs twice
+            if not any(nm in pr and (set(pr) - {nm}) & fe for pr in self._pairs):
+                self._points[nm].mirror(1.5 * 2.0 * hmax)
         for nm, p in self._points.items():
             same = MPI.Comm.Compare(comm, p.body.comm) in (MPI.IDENT, MPI.CONGRUENT)
             if p.distributed and not same:

@@ -8,10 +8,14 @@ as particles in the contact sums only).
 
 from __future__ import annotations
 
+import logging
+
 import numpy as np
 from mpi4py import MPI
 
 __all__ = ["contact_points"]
+
+log = logging.getLogger("fenics_sph")
 
 # local vertex pairs of the edges of each cell type (dolfinx vertex numbering)
 _EDGES = {
@@ -145,7 +149,15 @@ class FEVertexPoints:
         that of the whole vertex; the force on an image is reflected back onto its source
         vertex. Images keep their source's volume, spacing and smoothing length.
 
-        The plane's position is the mean of ``X . n`` over its nodes (a flat plane).
+        The plane's position is the mean of ``X . n`` over its nodes (a flat plane). The
+        images are chosen once, from the reference configuration, among the points within
+        ``reach`` (the contact passes 1.5 x the largest pair reach). The model must be
+        symmetric: the other bodies in contact need the same planes (particle bodies:
+        ``symmetry_plane``). A plane whose nodes are not coplanar (one marker for two
+        walls) gets no images; the contact mirrors an FE body only when its partners are
+        particle or rigid bodies (two mirrored FE bodies would count the pairs across a
+        plane twice). In ``ContactPotential.resultants`` only the components along
+        the planes are the cut model's; the normal ones include the mirrored half.
         Collective. Returns the number of local images.
         """
         b = self.body
@@ -161,7 +173,16 @@ class FEVertexPoints:
             nrm = np.asarray(bc.normal, dtype=float)[:g]
             on = b._X0_nodes[np.asarray(bc.nodes, dtype=np.int64), :g] @ nrm
             tot = b.comm.allreduce(np.array([on.sum(), float(on.size)]), op=MPI.SUM)
+            lo = b.comm.allreduce(float(on.min()) if on.size else np.inf, op=MPI.MIN)
+            hi = b.comm.allreduce(float(on.max()) if on.size else -np.inf, op=MPI.MAX)
             if tot[1] == 0.0:
+                continue
+            if hi - lo > 1e-9 * max(float(np.ptp(b._X0_nodes[:, :g])), 1e-300):
+                # the marker holds more than one plane (e.g. two parallel walls): no
+                # images for it (the points keep their own volumes, as before)
+                log.warning("body %r: a symmetry plane's nodes are not coplanar "
+                            "(X.n from %.3e to %.3e m); its contact points get no mirror "
+                            "images", b.name, lo, hi)
                 continue
             c = tot[0] / tot[1]
             R = np.eye(g) - 2.0 * np.outer(nrm, nrm)
