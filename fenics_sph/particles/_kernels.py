@@ -1508,31 +1508,99 @@ def strain_rate_pairs(x, v, m, rho, h, offsets, idx, n_owned, dim, kind, hrule, 
         drho[r] = acc[nb - 1]
 
 
-@njit(cache=True, inline="always", fastmath={"contract"})
+# The vector stage of the pair loops: a row's forward neighbours are first gathered into
+# contiguous scratch columns (one per packed field), then the kernel term of all of them is
+# evaluated in one branch-free loop over those columns, which LLVM vectorises (sqrt and
+# division 4 at a time; the scalar loops above cannot be: their neighbours are read through
+# an index, and numba's default error model makes every division a possible early exit),
+# then the row's sums are formed and the neighbours updated in a scalar loop. The gathered
+# count is padded to a multiple of _VEC with copies of the row itself (r = 0: dropped by the
+# cutoff select like the skin band), so the vector loop runs without its scalar remainder.
+_VEC = 4
+
+
+@njit(cache=True, inline="always")
+def _row_cap(offsets, lo, hi):
+    """The scratch length of the rows ``lo <= i < hi``: the longest row plus the padding."""
+    mx = 0
+    for i in range(lo, hi):
+        mx = max(mx, offsets[i + 1] - offsets[i])
+    return mx + _VEC
+
+
+@njit(cache=True, inline="always")
+def _padded(nk):
+    return (nk + _VEC - 1) // _VEC * _VEC
+
+
+@njit(cache=True, inline="always", fastmath={"contract"}, error_model="numpy")
 def _div_rows(P, offsets, idx, lo, hi, n_owned, dim, kind, hrule, B):
     """:func:`_sr_rows` for the trace only: ``B`` (n_owned, 2) gets ``tr L`` and the
-    continuity rate. ``dim`` is a literal at every call site."""
+    continuity rate. ``dim`` is a literal at every call site. Vector stage: see
+    ``_VEC``."""
+    cap = _row_cap(offsets, lo, hi)
+    G = np.empty((2 * dim + 1, cap))
+    J = np.empty(cap, dtype=np.int64)
+    Q = np.empty(cap)
+    gx0 = G[0]
+    gx1 = G[1 if dim > 1 else 0]
+    gx2 = G[2 if dim > 2 else 0]
+    gv0 = G[dim]
+    gv1 = G[dim + 1 if dim > 1 else dim]
+    gv2 = G[dim + 2 if dim > 2 else dim]
+    gh = G[2 * dim]
     for i in range(lo, hi):
         xi0, xi1, xi2, vi0, vi1, vi2 = _row_xv(P, i, dim)
         hi_ = P[i, 2 * dim]
         Vi = P[i, 2 * dim + 1]
         mi = P[i, 2 * dim + 2]
-        tr = 0.0
-        dr = 0.0
+        # gather the neighbours j > i (a half list has no others): always written, kept
+        # when j > i
+        nk = 0
         for p in range(offsets[i], offsets[i + 1]):
             j = idx[p]
-            if j <= i:
-                continue
-            dx0, dx1, dx2, r2 = _pair_dx(P, j, xi0, xi1, xi2, dim)
-            hij = pair_h(hrule, hi_, P[j, 2 * dim])
-            if r2 >= 4.0 * hij * hij or r2 == 0.0:
-                continue
-            dvx = (P[j, dim] - vi0) * dx0
+            J[nk] = j
+            gx0[nk] = P[j, 0]
+            gv0[nk] = P[j, dim]
             if dim > 1:
-                dvx += (P[j, dim + 1] - vi1) * dx1
+                gx1[nk] = P[j, 1]
+                gv1[nk] = P[j, dim + 1]
             if dim > 2:
-                dvx += (P[j, dim + 2] - vi2) * dx2
+                gx2[nk] = P[j, 2]
+                gv2[nk] = P[j, dim + 2]
+            gh[nk] = P[j, 2 * dim]
+            nk += 1 if j > i else 0
+        npad = _padded(nk)
+        for k in range(nk, npad):
+            gx0[k] = xi0
+            gx1[k] = xi1
+            gx2[k] = xi2
+            gv0[k] = vi0
+            gv1[k] = vi1
+            gv2[k] = vi2
+            gh[k] = hi_
+        # the kernel term of every gathered pair, branch-free
+        for k in range(npad):
+            dx0 = xi0 - gx0[k]
+            r2 = dx0 * dx0
+            dvx = (gv0[k] - vi0) * dx0
+            if dim > 1:
+                dx1 = xi1 - gx1[k]
+                r2 += dx1 * dx1
+                dvx += (gv1[k] - vi1) * dx1
+            if dim > 2:
+                dx2 = xi2 - gx2[k]
+                r2 += dx2 * dx2
+                dvx += (gv2[k] - vi2) * dx2
+            hij = pair_h(hrule, hi_, gh[k])
+            drop = (r2 >= 4.0 * hij * hij) | (r2 == 0.0)
             vg = _fw_pair(kind, dim, r2, hij) * dvx
+            Q[k] = 0.0 if drop else vg
+        tr = 0.0
+        dr = 0.0
+        for k in range(nk):
+            j = J[k]
+            vg = Q[k]
             tr += P[j, 2 * dim + 1] * vg
             dr -= P[j, 2 * dim + 2] * vg
             if j < n_owned:
@@ -1542,7 +1610,25 @@ def _div_rows(P, offsets, idx, lo, hi, n_owned, dim, kind, hrule, B):
         B[i, 1] += dr
 
 
-@njit(cache=True, parallel=True, fastmath={"contract"})
+# one compiled function per dimension (and pressure form): each is compiled once, when first
+# used, whatever the signature of the loop that calls it (the loops inlined into every
+# signature of their caller cost 10-20 s of compilation each)
+@njit(cache=True, fastmath={"contract"}, error_model="numpy")
+def _div_rows_1(P, offsets, idx, lo, hi, n_owned, kind, hrule, B):
+    _div_rows(P, offsets, idx, lo, hi, n_owned, 1, kind, hrule, B)
+
+
+@njit(cache=True, fastmath={"contract"}, error_model="numpy")
+def _div_rows_2(P, offsets, idx, lo, hi, n_owned, kind, hrule, B):
+    _div_rows(P, offsets, idx, lo, hi, n_owned, 2, kind, hrule, B)
+
+
+@njit(cache=True, fastmath={"contract"}, error_model="numpy")
+def _div_rows_3(P, offsets, idx, lo, hi, n_owned, kind, hrule, B):
+    _div_rows(P, offsets, idx, lo, hi, n_owned, 3, kind, hrule, B)
+
+
+@njit(cache=True, parallel=True, fastmath={"contract"}, error_model="numpy")
 def divergence_pairs(x, v, m, rho, h, offsets, idx, n_owned, dim, kind, hrule, nchunk, L,
                      drho, D, W, bounds=None, order=None):
     r""":func:`strain_rate_pairs` for a material whose update reads only the trace of
@@ -1567,11 +1653,11 @@ def divergence_pairs(x, v, m, rho, h, offsets, idx, n_owned, dim, kind, hrule, n
             B[i, 0] = 0.0
             B[i, 1] = 0.0
         if dim == 1:
-            _div_rows(P, offsets, idx, bnd[t], bnd[t + 1], n_owned, 1, kind, hrule, B)
+            _div_rows_1(P, offsets, idx, bnd[t], bnd[t + 1], n_owned, kind, hrule, B)
         elif dim == 2:
-            _div_rows(P, offsets, idx, bnd[t], bnd[t + 1], n_owned, 2, kind, hrule, B)
+            _div_rows_2(P, offsets, idx, bnd[t], bnd[t + 1], n_owned, kind, hrule, B)
         else:
-            _div_rows(P, offsets, idx, bnd[t], bnd[t + 1], n_owned, 3, kind, hrule, B)
+            _div_rows_3(P, offsets, idx, bnd[t], bnd[t + 1], n_owned, kind, hrule, B)
     for r in prange(n_owned):
         i = pos[r]
         tr = 0.0
@@ -1588,105 +1674,169 @@ def divergence_pairs(x, v, m, rho, h, offsets, idx, n_owned, dim, kind, hrule, n
         drho[r] = dr
 
 
-@njit(cache=True, inline="always", fastmath={"contract"})
+@njit(cache=True, inline="always", fastmath={"contract"}, error_model="numpy")
 def _mom_rows(P, offsets, idx, lo, hi, n_owned, dim, kind, hrule, alpha, beta, iso, B):
     """Momentum pair loop over the rows ``lo <= i < hi`` into ``B`` ((n_owned, dim + 1):
     the force, then the viscous heating). ``P`` packs every row's ``x, v, h, c, rho, m``
     and ``A = sigma/rho^2`` compactly (1D xx; 2D xx, yy, xy; 3D Voigt; with ``iso`` the
     pressure term ``-p/rho^2`` alone) from column ``2 dim + 4`` (one or two cache lines per
     neighbour instead of seven arrays). ``dim`` and ``iso`` are literals at every call
-    site."""
+    site. Vector stage: see ``_VEC``."""
+    na = 1 if (dim == 1 or iso) else (3 if dim == 2 else 6)
+    a0 = 2 * dim + 4
+    cap = _row_cap(offsets, lo, hi)
+    G = np.empty((a0 + na, cap))
+    J = np.empty(cap, dtype=np.int64)
+    F = np.empty((dim + 1, cap))
+    gx0 = G[0]
+    gx1 = G[1 if dim > 1 else 0]
+    gx2 = G[2 if dim > 2 else 0]
+    gv0 = G[dim]
+    gv1 = G[dim + 1 if dim > 1 else dim]
+    gv2 = G[dim + 2 if dim > 2 else dim]
+    gh = G[2 * dim]
+    gc = G[2 * dim + 1]
+    gr = G[2 * dim + 2]
+    gm = G[2 * dim + 3]
+    ga0 = G[a0]
+    ga1 = G[a0 + 1 if na > 1 else a0]
+    ga2 = G[a0 + 2 if na > 1 else a0]
+    ga3 = G[a0 + 3 if na > 3 else a0]
+    ga4 = G[a0 + 4 if na > 3 else a0]
+    ga5 = G[a0 + 5 if na > 3 else a0]
+    o0 = F[0]
+    o1 = F[1 if dim > 1 else 0]
+    o2 = F[2 if dim > 2 else 0]
+    oh = F[dim]
     for i in range(lo, hi):
         xi0, xi1, xi2, vi0, vi1, vi2 = _row_xv(P, i, dim)
-        sxx = P[i, 2 * dim + 4]
+        sxx = P[i, a0]
         syy = sxy = szz = syz = szx = 0.0
         if not iso:
-            syy = P[i, 2 * dim + 4 + 1] if dim > 1 else 0.0
-            sxy = (P[i, 2 * dim + 4 + 2] if dim == 2 else
-                   (P[i, 2 * dim + 4 + 3] if dim == 3 else 0.0))
-            szz = P[i, 2 * dim + 4 + 2] if dim == 3 else 0.0
-            syz = P[i, 2 * dim + 4 + 4] if dim == 3 else 0.0
-            szx = P[i, 2 * dim + 4 + 5] if dim == 3 else 0.0
+            syy = P[i, a0 + 1] if dim > 1 else 0.0
+            sxy = (P[i, a0 + 2] if dim == 2 else (P[i, a0 + 3] if dim == 3 else 0.0))
+            szz = P[i, a0 + 2] if dim == 3 else 0.0
+            syz = P[i, a0 + 4] if dim == 3 else 0.0
+            szx = P[i, a0 + 5] if dim == 3 else 0.0
         hi_ = P[i, 2 * dim]
         ci = P[i, 2 * dim + 1]
         rhoi = P[i, 2 * dim + 2]
         mi = P[i, 2 * dim + 3]
+        # gather the neighbours j > i (a half list has no others), then pad with the row
+        nk = 0
+        for p in range(offsets[i], offsets[i + 1]):
+            j = idx[p]
+            J[nk] = j
+            gx0[nk] = P[j, 0]
+            gv0[nk] = P[j, dim]
+            if dim > 1:
+                gx1[nk] = P[j, 1]
+                gv1[nk] = P[j, dim + 1]
+            if dim > 2:
+                gx2[nk] = P[j, 2]
+                gv2[nk] = P[j, dim + 2]
+            gh[nk] = P[j, 2 * dim]
+            gc[nk] = P[j, 2 * dim + 1]
+            gr[nk] = P[j, 2 * dim + 2]
+            gm[nk] = P[j, 2 * dim + 3]
+            ga0[nk] = P[j, a0]
+            if na > 1:
+                ga1[nk] = P[j, a0 + 1]
+                ga2[nk] = P[j, a0 + 2]
+            if na > 3:
+                ga3[nk] = P[j, a0 + 3]
+                ga4[nk] = P[j, a0 + 4]
+                ga5[nk] = P[j, a0 + 5]
+            nk += 1 if j > i else 0
+        npad = _padded(nk)
+        for k in range(nk, npad):
+            for col in range(a0 + na):
+                G[col, k] = P[i, col]
+        # the pair force and heating of every gathered pair, branch-free
+        for k in range(npad):
+            dx0 = xi0 - gx0[k]
+            dv0 = vi0 - gv0[k]
+            r2 = dx0 * dx0
+            vx = dv0 * dx0
+            dx1 = dx2 = dv1 = dv2 = 0.0
+            if dim > 1:
+                dx1 = xi1 - gx1[k]
+                dv1 = vi1 - gv1[k]
+                r2 += dx1 * dx1
+                vx += dv1 * dx1
+            if dim > 2:
+                dx2 = xi2 - gx2[k]
+                dv2 = vi2 - gv2[k]
+                r2 += dx2 * dx2
+                vx += dv2 * dx2
+            hij = pair_h(hrule, hi_, gh[k])
+            drop = (r2 >= 4.0 * hij * hij) | (r2 == 0.0)
+            fw = _fw_pair(kind, dim, r2, hij)
+            # Pi_ij = (-alpha c_ij mu + beta mu^2)/rho_ij with mu = h v.x/(r^2 + 0.01 h^2)
+            # when approaching: as (-alpha c_ij + beta rho_ij mu') mu', mu' = mu/rho_ij, with
+            # one division and no branch (mu' = 0 when receding)
+            rij = 0.5 * (rhoi + gr[k])
+            mu = hij * min(vx, 0.0) / ((r2 + 0.01 * hij * hij) * rij)
+            pi = (-alpha * 0.5 * (ci + gc[k]) + beta * rij * mu) * mu
+            mm = mi * gm[k]
+            axx = sxx + ga0[k] - pi
+            hv = 0.5 * pi * (fw * vx)
+            p1 = p2 = 0.0
+            if dim == 1:
+                p0 = mm * (axx * (fw * dx0))
+            elif iso:
+                # sigma = -p I: the pair force is a scalar times the kernel gradient
+                s = mm * axx * fw
+                p0 = s * dx0
+                p1 = s * dx1
+                if dim == 3:
+                    p2 = s * dx2
+            elif dim == 2:
+                g0 = fw * dx0
+                g1 = fw * dx1
+                ayy = syy + ga1[k] - pi
+                axy = sxy + ga2[k]
+                p0 = mm * (axx * g0 + axy * g1)
+                p1 = mm * (axy * g0 + ayy * g1)
+            else:
+                g0 = fw * dx0
+                g1 = fw * dx1
+                g2 = fw * dx2
+                ayy = syy + ga1[k] - pi
+                azz = szz + ga2[k] - pi
+                axy = sxy + ga3[k]
+                ayz = syz + ga4[k]
+                azx = szx + ga5[k]
+                p0 = mm * (axx * g0 + axy * g1 + azx * g2)
+                p1 = mm * (axy * g0 + ayy * g1 + ayz * g2)
+                p2 = mm * (azx * g0 + ayz * g1 + azz * g2)
+            o0[k] = 0.0 if drop else p0
+            if dim > 1:
+                o1[k] = 0.0 if drop else p1
+            if dim > 2:
+                o2[k] = 0.0 if drop else p2
+            oh[k] = 0.0 if drop else hv
         f0 = 0.0
         f1 = 0.0
         f2 = 0.0
         de = 0.0
-        for p in range(offsets[i], offsets[i + 1]):
-            j = idx[p]
-            if j <= i:
-                continue
-            dx0, dx1, dx2, r2 = _pair_dx(P, j, xi0, xi1, xi2, dim)
-            hij = pair_h(hrule, hi_, P[j, 2 * dim])
-            if r2 >= 4.0 * hij * hij or r2 == 0.0:
-                continue
-            fw = _fw_pair(kind, dim, r2, hij)
-            dv0 = vi0 - P[j, dim]
-            vx = dv0 * dx0
-            dv1 = dv2 = g1 = g2 = p1 = p2 = 0.0
-            if dim > 1:
-                dv1 = vi1 - P[j, dim + 1]
-                vx += dv1 * dx1
-            if dim > 2:
-                dv2 = vi2 - P[j, dim + 2]
-                vx += dv2 * dx2
-            # Pi_ij = (-alpha c_ij mu + beta mu^2)/rho_ij with mu = h v.x/(r^2 + 0.01 h^2)
-            # when approaching: as (-alpha c_ij + beta rho_ij mu') mu', mu' = mu/rho_ij, with
-            # one division and no branch (mu' = 0 when receding)
-            rij = 0.5 * (rhoi + P[j, 2 * dim + 2])
-            mu = hij * min(vx, 0.0) / ((r2 + 0.01 * hij * hij) * rij)
-            pi = (-alpha * 0.5 * (ci + P[j, 2 * dim + 1]) + beta * rij * mu) * mu
-            g0 = fw * dx0
-            mm = mi * P[j, 2 * dim + 3]
-            axx = sxx + P[j, 2 * dim + 4] - pi
-            if dim == 1:
-                p0 = mm * (axx * g0)
-                hv = 0.5 * pi * (dv0 * g0)
-            elif iso:
-                # sigma = -p I: the pair force is a scalar times the kernel gradient
-                g1 = fw * dx1
-                p0 = mm * (axx * g0)
-                p1 = mm * (axx * g1)
-                hv = 0.5 * pi * (dv0 * g0 + dv1 * g1)
-                if dim == 3:
-                    g2 = fw * dx2
-                    p2 = mm * (axx * g2)
-                    hv += 0.5 * pi * (dv2 * g2)
-            elif dim == 2:
-                g1 = fw * dx1
-                ayy = syy + P[j, 2 * dim + 4 + 1] - pi
-                axy = sxy + P[j, 2 * dim + 4 + 2]
-                p0 = mm * (axx * g0 + axy * g1)
-                p1 = mm * (axy * g0 + ayy * g1)
-                hv = 0.5 * pi * (dv0 * g0 + dv1 * g1)
-            else:
-                g1 = fw * dx1
-                g2 = fw * dx2
-                ayy = syy + P[j, 2 * dim + 4 + 1] - pi
-                azz = szz + P[j, 2 * dim + 4 + 2] - pi
-                axy = sxy + P[j, 2 * dim + 4 + 3]
-                ayz = syz + P[j, 2 * dim + 4 + 4]
-                azx = szx + P[j, 2 * dim + 4 + 5]
-                p0 = mm * (axx * g0 + axy * g1 + azx * g2)
-                p1 = mm * (axy * g0 + ayy * g1 + ayz * g2)
-                p2 = mm * (azx * g0 + ayz * g1 + azz * g2)
-                hv = 0.5 * pi * (dv0 * g0 + dv1 * g1 + dv2 * g2)
+        for k in range(nk):
+            j = J[k]
+            p0 = o0[k]
+            hv = oh[k]
             f0 += p0
-            de += P[j, 2 * dim + 3] * hv
+            de += gm[k] * hv
             if dim > 1:
-                f1 += p1
+                f1 += o1[k]
             if dim > 2:
-                f2 += p2
+                f2 += o2[k]
             if j < n_owned:
                 B[j, 0] -= p0
                 B[j, dim] += mi * hv
                 if dim > 1:
-                    B[j, 1] -= p1
+                    B[j, 1] -= o1[k]
                 if dim > 2:
-                    B[j, 2] -= p2
+                    B[j, 2] -= o2[k]
         B[i, 0] += f0
         B[i, dim] += de
         if dim > 1:
@@ -1695,7 +1845,32 @@ def _mom_rows(P, offsets, idx, lo, hi, n_owned, dim, kind, hrule, alpha, beta, i
             B[i, 2] += f2
 
 
-@njit(cache=True, parallel=True, fastmath={"contract"})
+@njit(cache=True, fastmath={"contract"}, error_model="numpy")
+def _mom_rows_1(P, offsets, idx, lo, hi, n_owned, kind, hrule, alpha, beta, B):
+    _mom_rows(P, offsets, idx, lo, hi, n_owned, 1, kind, hrule, alpha, beta, False, B)
+
+
+@njit(cache=True, fastmath={"contract"}, error_model="numpy")
+def _mom_rows_2(P, offsets, idx, lo, hi, n_owned, kind, hrule, alpha, beta, B):
+    _mom_rows(P, offsets, idx, lo, hi, n_owned, 2, kind, hrule, alpha, beta, False, B)
+
+
+@njit(cache=True, fastmath={"contract"}, error_model="numpy")
+def _mom_rows_2p(P, offsets, idx, lo, hi, n_owned, kind, hrule, alpha, beta, B):
+    _mom_rows(P, offsets, idx, lo, hi, n_owned, 2, kind, hrule, alpha, beta, True, B)
+
+
+@njit(cache=True, fastmath={"contract"}, error_model="numpy")
+def _mom_rows_3(P, offsets, idx, lo, hi, n_owned, kind, hrule, alpha, beta, B):
+    _mom_rows(P, offsets, idx, lo, hi, n_owned, 3, kind, hrule, alpha, beta, False, B)
+
+
+@njit(cache=True, fastmath={"contract"}, error_model="numpy")
+def _mom_rows_3p(P, offsets, idx, lo, hi, n_owned, kind, hrule, alpha, beta, B):
+    _mom_rows(P, offsets, idx, lo, hi, n_owned, 3, kind, hrule, alpha, beta, True, B)
+
+
+@njit(cache=True, parallel=True, fastmath={"contract"}, error_model="numpy")
 def momentum_pairs(x, v, m, rho, h, c, stress, offsets, idx, n_owned, dim, kind, hrule,
                    alpha, beta, nchunk, force, dedt, bounds=None, order=None, iso=False):
     r""":func:`momentum` (plain gradient) evaluating each pair once: the pair force is
@@ -1743,18 +1918,15 @@ def momentum_pairs(x, v, m, rho, h, c, stress, offsets, idx, n_owned, dim, kind,
                 B[i, k] = 0.0
         lo, hi = bnd[t], bnd[t + 1]
         if dim == 1:
-            _mom_rows(P, offsets, idx, lo, hi, n_owned, 1, kind, hrule, alpha, beta, False,
-                      B)
+            _mom_rows_1(P, offsets, idx, lo, hi, n_owned, kind, hrule, alpha, beta, B)
         elif dim == 2 and iso:
-            _mom_rows(P, offsets, idx, lo, hi, n_owned, 2, kind, hrule, alpha, beta, True, B)
+            _mom_rows_2p(P, offsets, idx, lo, hi, n_owned, kind, hrule, alpha, beta, B)
         elif dim == 2:
-            _mom_rows(P, offsets, idx, lo, hi, n_owned, 2, kind, hrule, alpha, beta, False,
-                      B)
+            _mom_rows_2(P, offsets, idx, lo, hi, n_owned, kind, hrule, alpha, beta, B)
         elif iso:
-            _mom_rows(P, offsets, idx, lo, hi, n_owned, 3, kind, hrule, alpha, beta, True, B)
+            _mom_rows_3p(P, offsets, idx, lo, hi, n_owned, kind, hrule, alpha, beta, B)
         else:
-            _mom_rows(P, offsets, idx, lo, hi, n_owned, 3, kind, hrule, alpha, beta, False,
-                      B)
+            _mom_rows_3(P, offsets, idx, lo, hi, n_owned, kind, hrule, alpha, beta, B)
     for r in prange(n_owned):
         i = pos[r]
         a0 = 0.0
