@@ -188,6 +188,10 @@ def test_pair_chunks_balance_the_pairs():
     work = np.diff(ho)[:2000] + 1
     per = np.array([work[b[t]:b[t + 1]].sum() for t in range(4)])
     assert per.max() < 1.1 * per.mean()
+    # a half list's chunks from its offsets alone: the same bounds
+    for nchunk in (1, 2, 3, 4, 7):
+        assert np.array_equal(K.half_chunks(ho, 2000, nchunk),
+                              K.pair_chunks(ho, hi, 2000, nchunk))
 
 
 def test_glue_kernels():
@@ -236,6 +240,40 @@ def test_glue_kernels():
     K.prescribe_rows(v2, np.array([2, 5]), np.array([np.nan, 1.5]))
     assert np.array_equal(v2[[2, 5], 1], [1.5, 1.5]) and np.array_equal(v2[:, 0], v[:, 0])
     assert np.array_equal(np.delete(v2, [2, 5], axis=0), np.delete(v, [2, 5], axis=0))
+    big[77_777, 1] = -np.inf
+    assert K.first_nonfinite(big) == 77_777               # +-inf too
+    rho = rng.uniform(900.0, 1100.0, 50)
+    drho = rng.normal(size=50) * 1e4
+    r1 = rho.copy()
+    assert K.continuity_step(r1, drho, 1e-3, 50) and np.array_equal(r1, rho + 1e-3 * drho)
+    drho[9] = -2e6                                       # rho_9 + dt drho_9 < 0
+    assert not K.continuity_step(rho.copy(), drho, 1e-3, 50)
+    drho[9] = np.nan
+    assert not K.continuity_step(rho.copy(), drho, 1e-3, 50)
+
+
+def test_critical_dt_limits_and_nan():
+    """Both limits of the SPH time step (the acceleration one as a fourth root of a
+    minimum), against the per-particle formula; any non-finite input gives NaN (the
+    Simulation then stops, naming the limits)."""
+    rng = np.random.default_rng(3)
+    n = 200
+    h = rng.uniform(0.01, 0.02, n)
+    c = rng.uniform(10.0, 20.0, n)
+    v = rng.normal(size=(n, 2))
+    a = rng.normal(size=(n, 2)) * 1e4
+    ref = np.minimum(0.3 * h / (c + np.linalg.norm(v, axis=1)),
+                     0.25 * np.sqrt(h / np.linalg.norm(a, axis=1))).min()
+    assert np.isclose(K.critical_dt(h, c, v, a, n, 2, 0.3), ref, rtol=1e-14)
+    a[:] = 0.0                                            # no acceleration: the CFL limit
+    ref = (0.3 * h / (c + np.linalg.norm(v, axis=1))).min()
+    assert np.isclose(K.critical_dt(h, c, v, a, n, 2, 0.3), ref, rtol=1e-14)
+    for arr, row in ((h, 5), (c, 0), (v, n - 1), (a, 77)):
+        bad = arr.copy()
+        bad[row] = np.nan
+        args = {id(h): (bad, c, v, a), id(c): (h, bad, v, a), id(v): (h, c, bad, a),
+                id(a): (h, c, v, bad)}[id(arr)]
+        assert np.isnan(K.critical_dt(*args, n, 2, 0.3))
 
 
 def test_body_pair_mode_once_equals_gather():

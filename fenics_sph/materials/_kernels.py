@@ -6,9 +6,10 @@ are ``(n, 3, 3)``.
 
 from __future__ import annotations
 
+import numpy as np
 from numba import njit, prange
 
-from fenics_sph.materials._eos import eos_pressure, eos_sound_speed
+from fenics_sph.materials._eos import MURNAGHAN, _power, eos_pressure, eos_sound_speed
 
 
 @njit(cache=True, inline="always")
@@ -67,7 +68,7 @@ def linear_elastic_update(stress, rho, e, D, W, dt, lam, mu):
         e[i] += 0.5 * dt * power / rho[i]
 
 
-@njit(cache=True, parallel=True)
+@njit(cache=True, parallel=True, error_model="numpy")
 def fluid_update(stress, rho, e, D, W, dt, kind, params, rho0, viscosity, c):
     """Stress of a fluid: EOS pressure plus an optional Newtonian viscous stress.
 
@@ -86,7 +87,15 @@ def fluid_update(stress, rho, e, D, W, dt, kind, params, rho0, viscosity, c):
         p_old = (stress[i, 0] * d00 + stress[i, 1] * d11 + stress[i, 2] * d22
                  + 2.0 * (stress[i, 3] * d01 + stress[i, 4] * d12 + stress[i, 5] * d02))
         e_pred = e[i] + dt * p_old / rho[i]
-        p = eos_pressure(kind, params, rho0, rho[i], e_pred)
+        cs = 0.0
+        if kind == MURNAGHAN:
+            # p and c of the density alone: one power for both
+            x = rho[i] / rho0
+            xg1 = _power(x, params[1] - 1.0)
+            p = params[0] * (xg1 * x - 1.0)
+            cs = np.sqrt(params[0] * params[1] / rho0 * xg1)
+        else:
+            p = eos_pressure(kind, params, rho0, rho[i], e_pred)
         tr3 = (d00 + d11 + d22) / 3.0
         n0 = -p + 2.0 * viscosity * (d00 - tr3)
         n1 = -p + 2.0 * viscosity * (d11 - tr3)
@@ -98,4 +107,4 @@ def fluid_update(stress, rho, e, D, W, dt, kind, params, rho0, viscosity, c):
         e[i] += 0.5 * dt * (p_old + p_new) / rho[i]
         stress[i, 0], stress[i, 1], stress[i, 2] = n0, n1, n2
         stress[i, 3], stress[i, 4], stress[i, 5] = n3, n4, n5
-        c[i] = eos_sound_speed(kind, params, rho0, rho[i], e[i])
+        c[i] = cs if kind == MURNAGHAN else eos_sound_speed(kind, params, rho0, rho[i], e[i])

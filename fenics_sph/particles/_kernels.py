@@ -1221,21 +1221,29 @@ def tl_momentum(X, x, v, m, rho0, h0, rho, c, P, offsets, idx, n_owned, dim, kin
         dedt[i] = de
 
 
-@njit(cache=True, parallel=True)
+@njit(cache=True, parallel=True, error_model="numpy")
 def critical_dt(h, c, v, a, n_owned, dim, courant):
-    r"""``min_i courant * h_i / (c_i + |v_i|)`` and ``0.25 sqrt(h_i/|a_i|)`` (s)."""
-    out = np.empty(n_owned)
+    r"""``min_i courant * h_i / (c_i + |v_i|)`` and ``0.25 sqrt(h_i/|a_i|)`` (s).
+
+    The second limit as ``0.25 (min_i h_i^2/|a_i|^2)^(1/4)`` (the same minimum: the
+    fourth root is monotone; ``|a| = 0`` gives inf): no branch and no square root of it
+    per particle, so the loop vectorises. NaN if any ``h, c, v, a`` is not finite (a
+    minimum would skip it: ``x - x`` is 0 for every finite ``x``)."""
+    dt1 = np.inf
+    q2 = np.inf
+    bad = 0.0
     for i in prange(n_owned):
         vv = 0.0
         aa = 0.0
         for d in range(dim):
             vv += v[i, d] * v[i, d]
             aa += a[i, d] * a[i, d]
-        dt = courant * h[i] / (c[i] + np.sqrt(vv) + 1e-300)
-        if aa > 0.0:
-            dt = min(dt, 0.25 * np.sqrt(h[i] / np.sqrt(aa)))
-        out[i] = dt
-    return out.min()
+        dt1 = min(dt1, courant * h[i] / (c[i] + np.sqrt(vv) + 1e-300))
+        q2 = min(q2, h[i] * h[i] / aa)
+        bad += (vv - vv) + (aa - aa) + (c[i] - c[i]) + (h[i] - h[i])
+    if bad != 0.0:
+        return np.nan
+    return min(dt1, 0.25 * np.sqrt(np.sqrt(q2)))
 
 
 # ---------------------------------------------------------------------------------------
@@ -1300,6 +1308,30 @@ def pair_chunks(offsets, idx, n_owned, nchunk):
 
 
 @njit(cache=True)
+def half_chunks(offsets, n_owned, nchunk):
+    """:func:`pair_chunks` of a half list (every entry ``j > i``, as
+    :func:`half_neighbours_sorted` builds it): the row work is ``offsets[i + 1] -
+    offsets[i] + 1``, so the bounds are binary searches of ``offsets[i] + i`` (no pass
+    over the entries)."""
+    bounds = np.empty(nchunk + 1, dtype=np.int64)
+    bounds[0] = 0
+    total = offsets[n_owned] + n_owned
+    for t in range(1, nchunk):
+        target = total * t // nchunk
+        lo = 0
+        hi = n_owned
+        while lo < hi:                  # the first row i with offsets[i] + i >= target
+            mid = (lo + hi) // 2
+            if offsets[mid] + mid < target:
+                lo = mid + 1
+            else:
+                hi = mid
+        bounds[t] = max(lo, bounds[t - 1])
+    bounds[nchunk] = n_owned
+    return bounds
+
+
+@njit(cache=True)
 def _inverse(perm, n_owned):
     """``inv[perm[q]] = q`` for the owned positions ``q < n_owned``."""
     inv = np.empty(n_owned, dtype=np.int64)
@@ -1342,45 +1374,110 @@ def _pair_dx(P, j, xi0, xi1, xi2, dim):
     return dx0, dx1, dx2, r2
 
 
-@njit(cache=True, inline="always", fastmath={"contract"})
+# The vector stage of the pair loops: a row's forward neighbours are first gathered into
+# contiguous scratch columns (one per packed field), then the kernel term of all of them is
+# evaluated in one branch-free loop over those columns, which LLVM vectorises (sqrt and
+# division 4 at a time; the scalar loops above cannot be: their neighbours are read through
+# an index, and numba's default error model makes every division a possible early exit),
+# then the row's sums are formed and the neighbours updated in a scalar loop. The gathered
+# count is padded to a multiple of _VEC with copies of the row itself (r = 0: dropped by the
+# cutoff select like the skin band), so the vector loop runs without its scalar remainder.
+_VEC = 4
+
+
+@njit(cache=True, inline="always")
+def _row_cap(offsets, lo, hi):
+    """The scratch length of the rows ``lo <= i < hi``: the longest row plus the padding."""
+    mx = 0
+    for i in range(lo, hi):
+        mx = max(mx, offsets[i + 1] - offsets[i])
+    return mx + _VEC
+
+
+@njit(cache=True, inline="always")
+def _padded(nk):
+    return (nk + _VEC - 1) // _VEC * _VEC
+
+
+@njit(cache=True, inline="always", fastmath={"contract"}, error_model="numpy")
 def _sr_rows(P, offsets, idx, lo, hi, n_owned, dim, kind, hrule, B):
     """Strain-rate pair loop over the rows ``lo <= i < hi`` into ``B`` ((n_owned, dim^2 +
     1): ``L[a, b]`` at ``a dim + b``, the continuity rate last). ``P`` packs every row's
     ``x, v, h, V = m/rho, m`` (one cache line per neighbour instead of five arrays).
-    ``dim`` is a literal at every call site, so the loop is specialised per dimension."""
+    ``dim`` is a literal at every call site, so the loop is specialised per dimension.
+    Vector stage (see ``_VEC``): the kernel factor ``(dW/dr)/r`` of every gathered pair,
+    then the tensor sums in the scalar loop."""
     nl = dim * dim
+    cap = _row_cap(offsets, lo, hi)
+    G = np.empty((2 * dim + 1, cap))
+    J = np.empty(cap, dtype=np.int64)
+    Q = np.empty(cap)
+    gx0 = G[0]
+    gx1 = G[1 if dim > 1 else 0]
+    gx2 = G[2 if dim > 2 else 0]
+    gv0 = G[dim]
+    gv1 = G[dim + 1 if dim > 1 else dim]
+    gv2 = G[dim + 2 if dim > 2 else dim]
+    gh = G[2 * dim]
     for i in range(lo, hi):
         xi0, xi1, xi2, vi0, vi1, vi2 = _row_xv(P, i, dim)
         hi_ = P[i, 2 * dim]
         Vi = P[i, 2 * dim + 1]
         mi = P[i, 2 * dim + 2]
-        l00 = l01 = l02 = l10 = l11 = l12 = l20 = l21 = l22 = 0.0
-        dr = 0.0
+        nk = 0
         for p in range(offsets[i], offsets[i + 1]):
             j = idx[p]
-            if j <= i:
-                continue
-            dx0, dx1, dx2, r2 = _pair_dx(P, j, xi0, xi1, xi2, dim)
-            hij = pair_h(hrule, hi_, P[j, 2 * dim])
-            if r2 >= 4.0 * hij * hij or r2 == 0.0:
-                continue
+            J[nk] = j
+            gx0[nk] = P[j, 0]
+            gv0[nk] = P[j, dim]
+            if dim > 1:
+                gx1[nk] = P[j, 1]
+                gv1[nk] = P[j, dim + 1]
+            if dim > 2:
+                gx2[nk] = P[j, 2]
+                gv2[nk] = P[j, dim + 2]
+            gh[nk] = P[j, 2 * dim]
+            nk += 1 if j > i else 0
+        npad = _padded(nk)
+        for k in range(nk, npad):
+            gx0[k] = xi0
+            gx1[k] = xi1
+            gx2[k] = xi2
+            gh[k] = hi_
+        for k in range(npad):
+            dx0 = xi0 - gx0[k]
+            r2 = dx0 * dx0
+            if dim > 1:
+                dx1 = xi1 - gx1[k]
+                r2 += dx1 * dx1
+            if dim > 2:
+                dx2 = xi2 - gx2[k]
+                r2 += dx2 * dx2
+            hij = pair_h(hrule, hi_, gh[k])
+            drop = (r2 >= 4.0 * hij * hij) | (r2 == 0.0)
             fw = _fw_pair(kind, dim, r2, hij)
-            g0 = fw * dx0
-            dv0 = P[j, dim] - vi0
+            Q[k] = 0.0 if drop else fw
+        l00 = l01 = l02 = l10 = l11 = l12 = l20 = l21 = l22 = 0.0
+        dr = 0.0
+        for k in range(nk):
+            j = J[k]
+            fw = Q[k]
+            g0 = fw * (xi0 - gx0[k])
+            dv0 = gv0[k] - vi0
             vg = dv0 * g0
             t00 = dv0 * g0
             g1 = g2 = dv1 = dv2 = 0.0
             t01 = t10 = t11 = t02 = t12 = t20 = t21 = t22 = 0.0
             if dim > 1:
-                g1 = fw * dx1
-                dv1 = P[j, dim + 1] - vi1
+                g1 = fw * (xi1 - gx1[k])
+                dv1 = gv1[k] - vi1
                 vg += dv1 * g1
                 t01 = dv0 * g1
                 t10 = dv1 * g0
                 t11 = dv1 * g1
             if dim > 2:
-                g2 = fw * dx2
-                dv2 = P[j, dim + 2] - vi2
+                g2 = fw * (xi2 - gx2[k])
+                dv2 = gv2[k] - vi2
                 vg += dv2 * g2
                 t02 = dv0 * g2
                 t12 = dv1 * g2
@@ -1433,6 +1530,24 @@ def _sr_rows(P, offsets, idx, lo, hi, n_owned, dim, kind, hrule, B):
             B[i, 8] += l22
 
 
+# one compiled function per dimension (and pressure form): each is compiled once, when first
+# used, whatever the signature of the loop that calls it (the loops inlined into every
+# signature of their caller cost 10-20 s of compilation each)
+@njit(cache=True, fastmath={"contract"}, error_model="numpy")
+def _sr_rows_1(P, offsets, idx, lo, hi, n_owned, kind, hrule, B):
+    _sr_rows(P, offsets, idx, lo, hi, n_owned, 1, kind, hrule, B)
+
+
+@njit(cache=True, fastmath={"contract"}, error_model="numpy")
+def _sr_rows_2(P, offsets, idx, lo, hi, n_owned, kind, hrule, B):
+    _sr_rows(P, offsets, idx, lo, hi, n_owned, 2, kind, hrule, B)
+
+
+@njit(cache=True, fastmath={"contract"}, error_model="numpy")
+def _sr_rows_3(P, offsets, idx, lo, hi, n_owned, kind, hrule, B):
+    _sr_rows(P, offsets, idx, lo, hi, n_owned, 3, kind, hrule, B)
+
+
 @njit(cache=True, parallel=True)
 def _pack_rows(x, v, m, rho, h, pos, dim):
     """Every row's ``x, v, h, V = m/rho, m`` packed at its position ``pos[row]``: (n,
@@ -1450,7 +1565,7 @@ def _pack_rows(x, v, m, rho, h, pos, dim):
     return P
 
 
-@njit(cache=True, parallel=True, fastmath={"contract"})
+@njit(cache=True, parallel=True, fastmath={"contract"}, error_model="numpy")
 def strain_rate_pairs(x, v, m, rho, h, offsets, idx, n_owned, dim, kind, hrule, nchunk, L,
                       drho, D, W, bounds=None, order=None):
     r""":func:`strain_rate` (plain gradient) evaluating each pair once, and the split
@@ -1483,11 +1598,11 @@ def strain_rate_pairs(x, v, m, rho, h, offsets, idx, n_owned, dim, kind, hrule, 
             for k in range(nb):
                 B[i, k] = 0.0
         if dim == 1:
-            _sr_rows(P, offsets, idx, bnd[t], bnd[t + 1], n_owned, 1, kind, hrule, B)
+            _sr_rows_1(P, offsets, idx, bnd[t], bnd[t + 1], n_owned, kind, hrule, B)
         elif dim == 2:
-            _sr_rows(P, offsets, idx, bnd[t], bnd[t + 1], n_owned, 2, kind, hrule, B)
+            _sr_rows_2(P, offsets, idx, bnd[t], bnd[t + 1], n_owned, kind, hrule, B)
         else:
-            _sr_rows(P, offsets, idx, bnd[t], bnd[t + 1], n_owned, 3, kind, hrule, B)
+            _sr_rows_3(P, offsets, idx, bnd[t], bnd[t + 1], n_owned, kind, hrule, B)
     # the rows in order, each reading its position's buffers (sequential writes of the
     # 27 doubles of L, D, W; scattered reads of nb)
     for r in prange(n_owned):
@@ -1506,31 +1621,6 @@ def strain_rate_pairs(x, v, m, rho, h, offsets, idx, n_owned, dim, kind, hrule, 
                 D[r, a, b] = 0.5 * (lab + lba)
                 W[r, a, b] = 0.5 * (lab - lba)
         drho[r] = acc[nb - 1]
-
-
-# The vector stage of the pair loops: a row's forward neighbours are first gathered into
-# contiguous scratch columns (one per packed field), then the kernel term of all of them is
-# evaluated in one branch-free loop over those columns, which LLVM vectorises (sqrt and
-# division 4 at a time; the scalar loops above cannot be: their neighbours are read through
-# an index, and numba's default error model makes every division a possible early exit),
-# then the row's sums are formed and the neighbours updated in a scalar loop. The gathered
-# count is padded to a multiple of _VEC with copies of the row itself (r = 0: dropped by the
-# cutoff select like the skin band), so the vector loop runs without its scalar remainder.
-_VEC = 4
-
-
-@njit(cache=True, inline="always")
-def _row_cap(offsets, lo, hi):
-    """The scratch length of the rows ``lo <= i < hi``: the longest row plus the padding."""
-    mx = 0
-    for i in range(lo, hi):
-        mx = max(mx, offsets[i + 1] - offsets[i])
-    return mx + _VEC
-
-
-@njit(cache=True, inline="always")
-def _padded(nk):
-    return (nk + _VEC - 1) // _VEC * _VEC
 
 
 @njit(cache=True, inline="always", fastmath={"contract"}, error_model="numpy")
@@ -1610,9 +1700,6 @@ def _div_rows(P, offsets, idx, lo, hi, n_owned, dim, kind, hrule, B):
         B[i, 1] += dr
 
 
-# one compiled function per dimension (and pressure form): each is compiled once, when first
-# used, whatever the signature of the loop that calls it (the loops inlined into every
-# signature of their caller cost 10-20 s of compilation each)
 @njit(cache=True, fastmath={"contract"}, error_model="numpy")
 def _div_rows_1(P, offsets, idx, lo, hi, n_owned, kind, hrule, B):
     _div_rows(P, offsets, idx, lo, hi, n_owned, 1, kind, hrule, B)
@@ -2059,17 +2146,29 @@ def verlet_valid(x, x_build, h, h_build, skin):
 
 @njit(cache=True, parallel=True)
 def first_nonfinite(a):
-    """The first row of ``a`` (1D, or 2D by rows) with a non-finite entry, -1 if none."""
+    """The first row of ``a`` (1D, or 2D by rows) with a non-finite entry, -1 if none.
+
+    Each of 64 blocks first counts its non-finite entries in one branch-free pass (which
+    vectorises), and only a block that has some is searched row by row."""
     n = a.shape[0]
     if n == 0 or a.size == 0:     # (reshape(0, -1) divides by zero under parallel=True)
         return -1
     f = a.reshape(n, -1)
+    flat = a.reshape(-1)
     k = f.shape[1]
-    nb = 64                       # blocks searched in parallel, each stops at its first
+    nb = 64
     size = (n + nb - 1) // nb
     first = np.full(nb, -1, dtype=np.int64)
     for b in prange(nb):
-        for i in range(b * size, min((b + 1) * size, n)):
+        lo = b * size
+        hi = min((b + 1) * size, n)
+        cnt = 0
+        for q in range(lo * k, hi * k):
+            y = flat[q]
+            cnt += 1 if y - y != 0.0 else 0      # NaN and +-inf; no branch
+        if cnt == 0:
+            continue
+        for i in range(lo, hi):
             bad = False
             for c in range(k):
                 if not np.isfinite(f[i, c]):
@@ -2081,6 +2180,18 @@ def first_nonfinite(a):
         if first[b] >= 0:
             return first[b]
     return -1
+
+
+@njit(cache=True, parallel=True)
+def continuity_step(rho, drho, dt, n):
+    """``rho[:n] += dt drho[:n]`` (kg/m^3); returns whether every new density is finite
+    and positive (one pass instead of an update and two checks)."""
+    bad = 0
+    for i in prange(n):
+        r = rho[i] + dt * drho[i]
+        rho[i] = r
+        bad += 0 if r > 0.0 and np.isfinite(r) else 1
+    return bad == 0
 
 
 @njit(cache=True)
@@ -2102,13 +2213,6 @@ def first_nonpositive(a):
         if not a[i] > 0.0:
             return i
     return -1
-
-
-@njit(cache=True)
-def add_scaled(y, a, s, n):
-    """``y[:n] += s a[:n]`` (1D arrays)."""
-    for i in range(n):
-        y[i] += s * a[i]
 
 
 @njit(cache=True)

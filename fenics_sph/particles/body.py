@@ -295,6 +295,7 @@ class ParticleBody:
         #: global particle ids (int64) of the owned rows: the index in the input arrays
         self.gid = np.arange(n, dtype=np.int64)
         self._pmask = np.zeros((n, 0), dtype=bool)  # prescribed-velocity group members
+        self._prows = None          # (the mask, the rows of each group): _apply_prescribed
         self._valid_at_xn = False   # the list was checked at x^n in this update_state
         self._force_check = None    # (step, any rank bad) found by critical_dt
         # the halo (distributed bodies): static copies, then values of the last exchange
@@ -828,10 +829,11 @@ class ParticleBody:
             t0 = time.perf_counter()        # (part of the list build: its timer)
             if self._nl_sorted:
                 ho, hi = nl.offsets, nl.indices
+                bounds = K.half_chunks(ho, self.n_owned, nt)
             else:
                 ho, hi = K.half_list(nl.offsets, nl.indices)
-            self._half = (nl, nt, ho, hi, K.pair_chunks(ho, hi, self.n_owned, nt),
-                          self._sorder if self._nl_sorted else None)
+                bounds = K.pair_chunks(ho, hi, self.n_owned, nt)
+            self._half = (nl, nt, ho, hi, bounds, self._sorder if self._nl_sorted else None)
             self.timings["neighbours"] += time.perf_counter() - t0
         return self._half[2:]
 
@@ -843,11 +845,13 @@ class ParticleBody:
         K.half_step_positions(self.x, self.v, dt, out)
         return out
 
-    def _ensure_neighbours(self, dt: float = 0.0, allow_migration: bool = False) -> None:
+    def _ensure_neighbours(self, dt: float = 0.0, allow_migration: bool = False):
         """Build the Verlet neighbour list at ``x - dt/2 v`` unless the last one is still
         valid (on every rank: collective when distributed). With ``allow_migration`` the
         particles that left their rank's box move first (only in :meth:`update_state`, so
-        the owned rows stay the same from :meth:`compute_forces` to :meth:`advance`)."""
+        the owned rows stay the same from :meth:`compute_forces` to :meth:`advance`).
+        Returns the positions ``x - dt/2 v`` it checked the list at (after a migration),
+        or None if it needed none."""
         if self.formulation == "total_lagrangian":
             need = self.nlist is None
             if self.distributed:
@@ -878,7 +882,7 @@ class ParticleBody:
         if not need:
             # checked at x^n too: compute_forces needs no check of its own unless h changes
             self._valid_at_xn = allow_migration and not self.variable_h
-            return
+            return x
         self._check_state_finite(x, "position" if not dt > 0.0 else
                                  "half-step position x - dt/2 v")
         t0 = time.perf_counter()
@@ -907,6 +911,7 @@ class ParticleBody:
             self.nlist = self._filter_active(nl)
         self.n_builds += 1
         self.timings["neighbours"] += time.perf_counter() - t0
+        return x
 
     # ------------------------------------------------------------------------------------
     # the body protocol
@@ -957,9 +962,10 @@ class ParticleBody:
                         f"{J[bad[0]]:.3e} <= 0 at step {self.step}, t = {self.t:.6e} s")
             self.state.rho[:] = self.rho0 / J
         else:
-            self._ensure_neighbours(dt, allow_migration=self.distributed)
+            x_half = self._ensure_neighbours(dt, allow_migration=self.distributed)
             n = self.n_owned
-            x_half = self._positions(dt)
+            if x_half is None:
+                x_half = self._positions(dt)
             nl = self.nlist
             self._refresh_halo(x=x_half, v=self.v, rho=self.state.rho, h=self.h)
             xa, va, ma, ra, ha, _ = self._all(x_half)
@@ -987,8 +993,9 @@ class ParticleBody:
             else:
                 K.strain_rate(xa, va, ma, ra, ha, nl.offsets, nl.indices, n, d, self._kind,
                               self._hrule, self.corrected, self.C, self.L, drho)
+            dens_ok = False
             if self.density_method == "continuity":
-                K.add_scaled(self.state.rho, drho, dt, n)
+                dens_ok = K.continuity_step(self.state.rho, drho, dt, n)
             else:
                 self._ensure_neighbours()
                 nl = self.nlist
@@ -999,8 +1006,9 @@ class ParticleBody:
                 K.summation_density(xa, ma, ra, ha, nl.offsets, nl.indices, n, d, self._kind,
                                     self._hrule, self.shepard, rho_new)
                 self.state.rho[:] = rho_new
-            msg = self._finite_message(self.state.rho, "density")
-            i = int(K.first_nonpositive(self.state.rho))
+            # (the continuity step checked every density: the search only when one is bad)
+            msg = None if dens_ok else self._finite_message(self.state.rho, "density")
+            i = -1 if dens_ok else int(K.first_nonpositive(self.state.rho))
             if msg is None and i >= 0:
                 msg = (f"body {self.name!r}: particle {self.gid[i]} at "
                        f"{self.x[i].tolist()} m has density {self.state.rho[i]:.3e} <= 0 "
@@ -1228,13 +1236,17 @@ class ParticleBody:
         self._agree(self._finite_message(a, what))
 
     def _apply_prescribed(self, t: float) -> None:
+        # the rows of every group, kept while the mask is the same array (every change of
+        # the groups or the rows assigns a new one)
+        if self._prows is None or self._prows[0] is not self._pmask:
+            self._prows = (self._pmask, [np.flatnonzero(self._pmask[:, k])
+                                         for k in range(self._pmask.shape[1])])
         for k, val, until in self._prescribed:
             if until is not None and t > until:
                 continue
             if np.isnan(val).all():
                 continue
-            idx = np.flatnonzero(self._pmask[:, k])
-            K.prescribe_rows(self.v, idx, val)
+            K.prescribe_rows(self.v, self._prows[1][k], val)
 
     # ------------------------------------------------------------------------------------
     # checkpoints (fenics_sph.io.checkpoint)
