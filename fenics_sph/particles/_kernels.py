@@ -2215,11 +2215,11 @@ def first_nonpositive(a):
     return -1
 
 
-@njit(cache=True)
+@njit(cache=True, parallel=True)
 def add_body_force(force, m, g, n):
     """``force[i] += m_i g`` for the rows ``i < n`` (gravity), N."""
     d = force.shape[1]
-    for i in range(n):
+    for i in prange(n):
         for k in range(d):
             force[i, k] += m[i] * g[k]
 
@@ -2235,13 +2235,13 @@ def kick(force, m, a, v, dt, n):
             v[i, k] += dt * ak
 
 
-@njit(cache=True)
+@njit(cache=True, parallel=True)
 def drift(x, vx, m, g, dt, n):
     """``x += dt vx`` for the rows ``i < n``; returns the work of the body force ``g``
     (m/s^2) over the move, ``sum_i m_i g . dx_i`` (J)."""
     d = x.shape[1]
     w = 0.0
-    for i in range(n):
+    for i in prange(n):
         wi = 0.0
         for k in range(d):
             dx = dt * vx[i, k]
@@ -2251,11 +2251,11 @@ def drift(x, vx, m, g, dt, n):
     return w
 
 
-@njit(cache=True)
+@njit(cache=True, parallel=True)
 def heat(e, dedt, m, dt, n):
     """``e += dt dedt`` (J/kg) for the rows ``i < n``; returns ``dt sum_i m_i dedt_i`` (J)."""
     w = 0.0
-    for i in range(n):
+    for i in prange(n):
         e[i] += dt * dedt[i]
         w += m[i] * dedt[i]
     return dt * w
