@@ -2098,11 +2098,10 @@ def ghost_stress(stress, src, A, dim, out):
 
 
 # ---------------------------------------------------------------------------------------
-# per-particle glue of a step: one pass each instead of several NumPy temporaries; the
-# longest (the half-step positions, the Verlet check, the kick, the finiteness check) in
-# parallel (together ~0.45 ms a step on the 2D dam break, the main serial part of a
-# 2-thread step), the rest serial (short: a parallel region's fork/join costs more, and
-# far more when the cores are oversubscribed)
+# per-particle glue of a step: one pass each instead of several NumPy temporaries, in
+# parallel where a pass touches every particle (on the 2D dam break the serial glue was a
+# tenth of a 2-thread step once the pair loops were vectorised: drift, heat and gravity in
+# parallel took it 0.12 -> 0.07 ms); the short searches stay serial
 # ---------------------------------------------------------------------------------------
 @njit(cache=True, parallel=True)
 def half_step_positions(x, v, dt, out):
