@@ -1399,6 +1399,51 @@ def _padded(nk):
     return (nk + _VEC - 1) // _VEC * _VEC
 
 
+@njit(cache=True, inline="always")
+def _xvh_scratch(dim, cap):
+    """The vector stage's columns of the neighbours' ``x``, ``v`` (zero-padded to 3
+    components: unused ones alias the first) and ``h``, ``cap`` long, with the
+    neighbour indices and one output column."""
+    G = np.empty((2 * dim + 1, cap))
+    return (np.empty(cap, dtype=np.int64), np.empty(cap), G[0], G[1 if dim > 1 else 0],
+            G[2 if dim > 2 else 0], G[dim], G[dim + 1 if dim > 1 else dim],
+            G[dim + 2 if dim > 2 else dim], G[2 * dim])
+
+
+@njit(cache=True, inline="always")
+def _gather_xvh(P, offsets, idx, i, dim, J, gx0, gx1, gx2, gv0, gv1, gv2, gh):
+    """Row ``i``'s neighbours ``j > i`` (a half list has no others) into the columns of
+    :func:`_xvh_scratch` (every entry written, kept when ``j > i``), then padded to a
+    multiple of ``_VEC`` with the row itself (``r = 0``: dropped). Returns the count and
+    the padded count."""
+    nk = 0
+    for p in range(offsets[i], offsets[i + 1]):
+        j = idx[p]
+        J[nk] = j
+        gx0[nk] = P[j, 0]
+        gv0[nk] = P[j, dim]
+        if dim > 1:
+            gx1[nk] = P[j, 1]
+            gv1[nk] = P[j, dim + 1]
+        if dim > 2:
+            gx2[nk] = P[j, 2]
+            gv2[nk] = P[j, dim + 2]
+        gh[nk] = P[j, 2 * dim]
+        nk += 1 if j > i else 0
+    npad = _padded(nk)
+    for k in range(nk, npad):
+        gx0[k] = P[i, 0]
+        gv0[k] = P[i, dim]
+        if dim > 1:
+            gx1[k] = P[i, 1]
+            gv1[k] = P[i, dim + 1]
+        if dim > 2:
+            gx2[k] = P[i, 2]
+            gv2[k] = P[i, dim + 2]
+        gh[k] = P[i, 2 * dim]
+    return nk, npad
+
+
 @njit(cache=True, inline="always", fastmath={"contract"}, error_model="numpy")
 def _sr_rows(P, offsets, idx, lo, hi, n_owned, dim, kind, hrule, B):
     """Strain-rate pair loop over the rows ``lo <= i < hi`` into ``B`` ((n_owned, dim^2 +
@@ -1408,42 +1453,13 @@ def _sr_rows(P, offsets, idx, lo, hi, n_owned, dim, kind, hrule, B):
     Vector stage (see ``_VEC``): the kernel factor ``(dW/dr)/r`` of every gathered pair,
     then the tensor sums in the scalar loop."""
     nl = dim * dim
-    cap = _row_cap(offsets, lo, hi)
-    G = np.empty((2 * dim + 1, cap))
-    J = np.empty(cap, dtype=np.int64)
-    Q = np.empty(cap)
-    gx0 = G[0]
-    gx1 = G[1 if dim > 1 else 0]
-    gx2 = G[2 if dim > 2 else 0]
-    gv0 = G[dim]
-    gv1 = G[dim + 1 if dim > 1 else dim]
-    gv2 = G[dim + 2 if dim > 2 else dim]
-    gh = G[2 * dim]
+    J, Q, gx0, gx1, gx2, gv0, gv1, gv2, gh = _xvh_scratch(dim, _row_cap(offsets, lo, hi))
     for i in range(lo, hi):
         xi0, xi1, xi2, vi0, vi1, vi2 = _row_xv(P, i, dim)
         hi_ = P[i, 2 * dim]
         Vi = P[i, 2 * dim + 1]
         mi = P[i, 2 * dim + 2]
-        nk = 0
-        for p in range(offsets[i], offsets[i + 1]):
-            j = idx[p]
-            J[nk] = j
-            gx0[nk] = P[j, 0]
-            gv0[nk] = P[j, dim]
-            if dim > 1:
-                gx1[nk] = P[j, 1]
-                gv1[nk] = P[j, dim + 1]
-            if dim > 2:
-                gx2[nk] = P[j, 2]
-                gv2[nk] = P[j, dim + 2]
-            gh[nk] = P[j, 2 * dim]
-            nk += 1 if j > i else 0
-        npad = _padded(nk)
-        for k in range(nk, npad):
-            gx0[k] = xi0
-            gx1[k] = xi1
-            gx2[k] = xi2
-            gh[k] = hi_
+        nk, npad = _gather_xvh(P, offsets, idx, i, dim, J, gx0, gx1, gx2, gv0, gv1, gv2, gh)
         for k in range(npad):
             dx0 = xi0 - gx0[k]
             r2 = dx0 * dx0
@@ -1628,47 +1644,13 @@ def _div_rows(P, offsets, idx, lo, hi, n_owned, dim, kind, hrule, B):
     """:func:`_sr_rows` for the trace only: ``B`` (n_owned, 2) gets ``tr L`` and the
     continuity rate. ``dim`` is a literal at every call site. Vector stage: see
     ``_VEC``."""
-    cap = _row_cap(offsets, lo, hi)
-    G = np.empty((2 * dim + 1, cap))
-    J = np.empty(cap, dtype=np.int64)
-    Q = np.empty(cap)
-    gx0 = G[0]
-    gx1 = G[1 if dim > 1 else 0]
-    gx2 = G[2 if dim > 2 else 0]
-    gv0 = G[dim]
-    gv1 = G[dim + 1 if dim > 1 else dim]
-    gv2 = G[dim + 2 if dim > 2 else dim]
-    gh = G[2 * dim]
+    J, Q, gx0, gx1, gx2, gv0, gv1, gv2, gh = _xvh_scratch(dim, _row_cap(offsets, lo, hi))
     for i in range(lo, hi):
         xi0, xi1, xi2, vi0, vi1, vi2 = _row_xv(P, i, dim)
         hi_ = P[i, 2 * dim]
         Vi = P[i, 2 * dim + 1]
         mi = P[i, 2 * dim + 2]
-        # gather the neighbours j > i (a half list has no others): always written, kept
-        # when j > i
-        nk = 0
-        for p in range(offsets[i], offsets[i + 1]):
-            j = idx[p]
-            J[nk] = j
-            gx0[nk] = P[j, 0]
-            gv0[nk] = P[j, dim]
-            if dim > 1:
-                gx1[nk] = P[j, 1]
-                gv1[nk] = P[j, dim + 1]
-            if dim > 2:
-                gx2[nk] = P[j, 2]
-                gv2[nk] = P[j, dim + 2]
-            gh[nk] = P[j, 2 * dim]
-            nk += 1 if j > i else 0
-        npad = _padded(nk)
-        for k in range(nk, npad):
-            gx0[k] = xi0
-            gx1[k] = xi1
-            gx2[k] = xi2
-            gv0[k] = vi0
-            gv1[k] = vi1
-            gv2[k] = vi2
-            gh[k] = hi_
+        nk, npad = _gather_xvh(P, offsets, idx, i, dim, J, gx0, gx1, gx2, gv0, gv1, gv2, gh)
         # the kernel term of every gathered pair, branch-free
         for k in range(npad):
             dx0 = xi0 - gx0[k]
