@@ -1792,6 +1792,8 @@ def _mom_rows(P, offsets, idx, lo, hi, n_owned, dim, kind, hrule, alpha, beta, i
         rhoi = P[i, 2 * dim + 2]
         mi = P[i, 2 * dim + 3]
         # gather the neighbours j > i (a half list has no others), then pad with the row
+        # (its own gather, not _gather_xvh and a second pass over J for the other
+        # fields: that was 4% slower in the pressure form, 2.46 vs 2.37 ms)
         nk = 0
         for p in range(offsets[i], offsets[i + 1]):
             j = idx[p]
