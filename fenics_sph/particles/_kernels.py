@@ -1377,8 +1377,9 @@ def _pair_dx(P, j, xi0, xi1, xi2, dim):
 # The vector stage of the pair loops: a row's forward neighbours are first gathered into
 # contiguous scratch columns (one per packed field), then the kernel term of all of them is
 # evaluated in one branch-free loop over those columns, which LLVM vectorises (sqrt and
-# division 4 at a time; the scalar loops above cannot be: their neighbours are read through
-# an index, and numba's default error model makes every division a possible early exit),
+# division 4 at a time; a loop that reads its neighbours through the index, as the gather
+# kernels above do, cannot be, nor can any loop with a division under numba's default
+# error model, where every division is a possible early exit: these compile with numpy's),
 # then the row's sums are formed and the neighbours updated in a scalar loop. The gathered
 # count is padded to a multiple of _VEC with copies of the row itself (r = 0: dropped by the
 # cutoff select like the skin band), so the vector loop runs without its scalar remainder.
@@ -1396,6 +1397,7 @@ def _row_cap(offsets, lo, hi):
 
 @njit(cache=True, inline="always")
 def _padded(nk):
+    """``nk`` rounded up to a multiple of ``_VEC``."""
     return (nk + _VEC - 1) // _VEC * _VEC
 
 
