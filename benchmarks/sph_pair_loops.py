@@ -45,7 +45,11 @@ def loops(body):
     d, n = body.dim, body.n_owned
     xa, va, ma, ra, ha, ca = body._all()
     stress = body._all_stress()
-    ho, hi, _, order = body._pair_list()
+    # the list's position map as the kernels take it: row -> position now; an older tree
+    # (before inverse_permutation) took the position -> row order itself
+    ho, hi, _, pmap = body._pair_list()
+    if not hasattr(K, "inverse_permutation"):
+        pmap = body._sorder
     L, D, W = (np.zeros((n, 3, 3)) for _ in range(3))
     drho = np.empty(n)
     force = np.empty((n, d))
@@ -57,16 +61,16 @@ def loops(body):
         return {
             "strain_rate_pairs (full tensors)": lambda: K.strain_rate_pairs(
                 xa, va, ma, ra, ha, ho, hi, n, d, kind, hrule, nchunk, L, drho, D, W,
-                bounds, order),
+                bounds, pmap),
             "divergence_pairs (pressure only)": lambda: K.divergence_pairs(
                 xa, va, ma, ra, ha, ho, hi, n, d, kind, hrule, nchunk, L, drho, D, W,
-                bounds, order),
+                bounds, pmap),
             "momentum_pairs (tensor form)": lambda: K.momentum_pairs(
                 xa, va, ma, ra, ha, ca, stress, ho, hi, n, d, kind, hrule, alpha, beta,
-                nchunk, force, dedt, bounds, order, False),
+                nchunk, force, dedt, bounds, pmap, False),
             "momentum_pairs (pressure form)": lambda: K.momentum_pairs(
                 xa, va, ma, ra, ha, ca, stress, ho, hi, n, d, kind, hrule, alpha, beta,
-                nchunk, force, dedt, bounds, order, True),
+                nchunk, force, dedt, bounds, pmap, True),
         }
     return make, float(np.diff(ho).mean())
 

@@ -121,8 +121,9 @@ def test_divergence_loop_equals_trace_of_strain_rate(dim, hrule):
     hop, hip = K.half_list(nl_p.offsets, nl_p.indices)
     L, r = np.zeros((n, 3, 3)), np.full(n, np.nan)
     D, W = np.zeros((n, 3, 3)), np.zeros((n, 3, 3))
+    assert np.array_equal(K.inverse_permutation(perm), pos)
     K.divergence_pairs(x, v, m, rho, h, hop, hip, n, dim, 0, hrule, 2, L, r, D, W, None,
-                       perm.astype(np.int64))
+                       pos.astype(np.int64))
     assert _rel(r, r0) < 1e-12
 
 

@@ -1331,22 +1331,14 @@ def half_chunks(offsets, n_owned, nchunk):
     return bounds
 
 
-@njit(cache=True)
-def _inverse(perm, n_owned):
-    """``inv[perm[q]] = q`` for the owned positions ``q < n_owned``."""
-    inv = np.empty(n_owned, dtype=np.int64)
-    for q in range(n_owned):
+@njit(cache=True, parallel=True)
+def inverse_permutation(perm):
+    """``inv[perm[q]] = q``: the row -> position map of :func:`half_neighbours_sorted`'s
+    position -> row ``order`` (the pair loops' ``row_pos``; made once per list build)."""
+    inv = np.empty(perm.shape[0], dtype=np.int64)
+    for q in prange(perm.shape[0]):
         inv[perm[q]] = q
     return inv
-
-
-@njit(cache=True, inline="always")
-def _even_chunks(n_owned, nchunk):
-    bounds = np.empty(nchunk + 1, dtype=np.int64)
-    size = (n_owned + nchunk - 1) // nchunk
-    for t in range(nchunk + 1):
-        bounds[t] = min(t * size, n_owned)
-    return bounds
 
 
 @njit(cache=True, inline="always")
@@ -1355,23 +1347,6 @@ def _row_xv(P, i, dim):
     after it), zero-padded to 3 components: the row side of the pair loops."""
     return (P[i, 0], P[i, 1] if dim > 1 else 0.0, P[i, 2] if dim > 2 else 0.0,
             P[i, dim], P[i, dim + 1] if dim > 1 else 0.0, P[i, dim + 2] if dim > 2 else 0.0)
-
-
-@njit(cache=True, inline="always", fastmath={"contract"})
-def _pair_dx(P, j, xi0, xi1, xi2, dim):
-    """``x_i - x_j`` (zero-padded to 3 components) and its squared length, for the
-    packed row ``j``: the pair side of the pair loops (``dim`` a literal)."""
-    dx0 = xi0 - P[j, 0]
-    r2 = dx0 * dx0
-    dx1 = 0.0
-    dx2 = 0.0
-    if dim > 1:
-        dx1 = xi1 - P[j, 1]
-        r2 += dx1 * dx1
-    if dim > 2:
-        dx2 = xi2 - P[j, 2]
-        r2 += dx2 * dx2
-    return dx0, dx1, dx2, r2
 
 
 # The vector stage of the pair loops: a row's forward neighbours are first gathered into
@@ -1585,7 +1560,7 @@ def _pack_rows(x, v, m, rho, h, pos, dim):
 
 @njit(cache=True, parallel=True, fastmath={"contract"}, error_model="numpy")
 def strain_rate_pairs(x, v, m, rho, h, offsets, idx, n_owned, dim, kind, hrule, nchunk, L,
-                      drho, D, W, bounds=None, order=None):
+                      drho, D, W, bounds=None, row_pos=None):
     r""":func:`strain_rate` (plain gradient) evaluating each pair once, and the split
     ``D = (L + L^T)/2``, ``W = (L - L^T)/2`` (Eq. 2.152).
 
@@ -1595,14 +1570,14 @@ def strain_rate_pairs(x, v, m, rho, h, offsets, idx, n_owned, dim, kind, hrule, 
     pair work. Only the entries ``j > i`` of the list are used, so a half list (see
     :func:`half_list`) gives the same result with half the index traffic. ``nchunk``
     per-thread buffers of (n_owned, dim^2 + 1) doubles; ``bounds`` (nchunk + 1,) are the
-    chunks' row bounds (default :func:`pair_chunks`). With ``order`` (n,) (position ->
-    row, :func:`half_neighbours_sorted`) the list, the chunks and the loops are in
-    positions: position ``q`` is row ``order[q]`` (owned rows at positions below
-    ``n_owned``), and the results go to the rows.
+    chunks' row bounds (default :func:`pair_chunks`). With ``row_pos`` (n,) (row ->
+    position: :func:`inverse_permutation` of :func:`half_neighbours_sorted`'s ``order``)
+    the list, the chunks and the loops are in positions: row ``r`` is at position
+    ``row_pos[r]`` (owned rows at positions below ``n_owned``), and the results go to the
+    rows.
     """
     n = x.shape[0]
-    perm = np.arange(n) if order is None else order
-    pos = _inverse(perm, n)
+    pos = np.arange(n) if row_pos is None else row_pos
     P = _pack_rows(x, v, m, rho, h, pos, dim)
     if bounds is None:
         bnd = pair_chunks(offsets, idx, n_owned, nchunk)
@@ -1701,7 +1676,7 @@ def _div_rows_3(P, offsets, idx, lo, hi, n_owned, kind, hrule, B):
 
 @njit(cache=True, parallel=True, fastmath={"contract"}, error_model="numpy")
 def divergence_pairs(x, v, m, rho, h, offsets, idx, n_owned, dim, kind, hrule, nchunk, L,
-                     drho, D, W, bounds=None, order=None):
+                     drho, D, W, bounds=None, row_pos=None):
     r""":func:`strain_rate_pairs` for a material whose update reads only the trace of
     ``D`` (an inviscid fluid): the same continuity rate ``drho`` and ``tr L`` (to
     round-off), and ``L = D = (tr L / dim) I`` (the ``dim`` x ``dim`` block), ``W = 0``.
@@ -1710,8 +1685,7 @@ def divergence_pairs(x, v, m, rho, h, offsets, idx, n_owned, dim, kind, hrule, n
     ``dim`` diagonal entries of ``L`` and ``D`` are written: the caller keeps the other
     entries and ``W`` at zero (a tenth of the stores)."""
     n = x.shape[0]
-    perm = np.arange(n) if order is None else order
-    pos = _inverse(perm, n)
+    pos = np.arange(n) if row_pos is None else row_pos
     P = _pack_rows(x, v, m, rho, h, pos, dim)
     if bounds is None:
         bnd = pair_chunks(offsets, idx, n_owned, nchunk)
@@ -1945,11 +1919,11 @@ def _mom_rows_3p(P, offsets, idx, lo, hi, n_owned, kind, hrule, alpha, beta, B):
 
 @njit(cache=True, parallel=True, fastmath={"contract"}, error_model="numpy")
 def momentum_pairs(x, v, m, rho, h, c, stress, offsets, idx, n_owned, dim, kind, hrule,
-                   alpha, beta, nchunk, force, dedt, bounds=None, order=None, iso=False):
+                   alpha, beta, nchunk, force, dedt, bounds=None, row_pos=None, iso=False):
     r""":func:`momentum` (plain gradient) evaluating each pair once: the pair force is
     added to ``i`` and subtracted from ``j`` (momentum conserved exactly per pair). Only
     the entries ``j > i`` of the list are used (a half list is enough). ``nchunk``
-    per-thread buffers of (n_owned, dim + 1) doubles; ``bounds`` and ``order`` as in
+    per-thread buffers of (n_owned, dim + 1) doubles; ``bounds`` and ``row_pos`` as in
     :func:`strain_rate_pairs`. ``iso``: every stress is a pressure, ``-p I`` (an inviscid
     fluid; only ``stress[:, 0]`` is read): the pressure force, the same to round-off with
     a third (2D) or a sixth (3D) of the stress data per neighbour."""
@@ -1957,8 +1931,7 @@ def momentum_pairs(x, v, m, rho, h, c, stress, offsets, idx, n_owned, dim, kind,
     na = 1 if (dim == 1 or iso) else (3 if dim == 2 else 6)
     a0 = 2 * dim + 4
     P = np.empty((n, a0 + na))
-    perm = np.arange(n) if order is None else order
-    pos = _inverse(perm, n)
+    pos = np.arange(n) if row_pos is None else row_pos
     for j in prange(n):          # rows in order (sequential reads), one scattered write
         q = pos[j]
         for k in range(dim):

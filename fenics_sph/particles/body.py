@@ -821,19 +821,21 @@ class ParticleBody:
 
     def _pair_list(self):
         """The half list (``j > i``) of the current neighbour list, the row bounds of
-        one chunk of about equal pair work per Numba thread and the position -> row map
-        (None: the list is in rows): the input of the pair-once loops (built once per
+        one chunk of about equal pair work per Numba thread and the row -> position map
+        (None: the list is in rows): the input of the pair-once loops (made once per
         neighbour list)."""
         nl, nt = self.nlist, numba.get_num_threads()
         if self._half is None or self._half[0] is not nl or self._half[1] != nt:
             t0 = time.perf_counter()        # (part of the list build: its timer)
+            row_pos = None
             if self._nl_sorted:
                 ho, hi = nl.offsets, nl.indices
                 bounds = K.half_chunks(ho, self.n_owned, nt)
+                row_pos = K.inverse_permutation(self._sorder)
             else:
                 ho, hi = K.half_list(nl.offsets, nl.indices)
                 bounds = K.pair_chunks(ho, hi, self.n_owned, nt)
-            self._half = (nl, nt, ho, hi, bounds, self._sorder if self._nl_sorted else None)
+            self._half = (nl, nt, ho, hi, bounds, row_pos)
             self.timings["neighbours"] += time.perf_counter() - t0
         return self._half[2:]
 
@@ -974,7 +976,7 @@ class ParticleBody:
                                       self._kind, self._hrule, self.C)
             drho = np.empty(n)
             if self._pairs_once():
-                ho, hi, bounds, order = self._pair_list()
+                ho, hi, bounds, row_pos = self._pair_list()
                 if self.pressure_only():
                     # L, D, W hold (div v / dim) I: the diagonals are all that change once
                     # the rest is zero (zeroed again after the whole tensors were used)
@@ -984,12 +986,12 @@ class ParticleBody:
                         self._iso_tensors = True
                     K.divergence_pairs(xa, va, ma, ra, ha, ho, hi, n, d, self._kind,
                                        self._hrule, bounds.size - 1, self.L, drho, self.D,
-                                       self.W, bounds, order)
+                                       self.W, bounds, row_pos)
                 else:
                     self._iso_tensors = False
                     K.strain_rate_pairs(xa, va, ma, ra, ha, ho, hi, n, d, self._kind,
                                         self._hrule, bounds.size - 1, self.L, drho, self.D,
-                                        self.W, bounds, order)
+                                        self.W, bounds, row_pos)
             else:
                 K.strain_rate(xa, va, ma, ra, ha, nl.offsets, nl.indices, n, d, self._kind,
                               self._hrule, self.corrected, self.C, self.L, drho)
@@ -1081,10 +1083,10 @@ class ParticleBody:
                 self._refresh_halo(C=self.C)
                 Ca = self._all_C()
             if self._pairs_once():
-                ho, hi, bounds, order = self._pair_list()
+                ho, hi, bounds, row_pos = self._pair_list()
                 K.momentum_pairs(xa, va, ma, ra, ha, ca, self._all_stress(), ho, hi, n, d,
                                  self._kind, self._hrule, self.alpha, self.beta,
-                                 bounds.size - 1, self.force, self.dedt_visc, bounds, order,
+                                 bounds.size - 1, self.force, self.dedt_visc, bounds, row_pos,
                                  self.pressure_only())
             else:
                 K.momentum(xa, va, ma, ra, ha, ca, self._all_stress(), nl.offsets,
