@@ -1,6 +1,7 @@
 """The linear-elastic Jaumann kernel against a NumPy reference on random states."""
 
 import numpy as np
+import pytest
 
 import fenics_sph as fs
 
@@ -37,11 +38,17 @@ def test_linear_elastic_update_matches_numpy():
     assert np.allclose(st.e - e_old, de, rtol=1e-12, atol=0)
 
 
-def test_fluid_update_matches_numpy():
-    """Fluid: sigma = -p(rho, e_pred) I + 2 eta dev(D), energy by the mean stress power."""
+@pytest.mark.parametrize("which", ["mie_gruneisen", "tait_7", "tait_7.15"])
+def test_fluid_update_matches_numpy(which):
+    """Fluid: sigma = -p(rho, e_pred) I + 2 eta dev(D), energy by the mean stress power;
+    for Mie-Gruneisen and for Murnaghan/Tait (whose p and c the update takes from one
+    power), with a whole and a fractional exponent."""
     rng = np.random.default_rng(4)
     n = 100
-    eos = fs.materials.MieGruneisen.water()
+    if which == "mie_gruneisen":
+        eos = fs.materials.MieGruneisen.water()
+    else:
+        eos = fs.materials.Murnaghan(1000.0, 2.2e9 / float(which[5:]), float(which[5:]))
     mat = fs.materials.Fluid(1000.0, eos, viscosity=1e-3)
     st = mat.create_state(n)
     st.rho[:] = 1000.0 * (1 + 0.01 * rng.standard_normal(n))

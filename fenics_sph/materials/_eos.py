@@ -83,6 +83,16 @@ def eos_sound_speed(kind, params, rho0, rho, e):
     return np.sqrt(max(c2, 0.01 * c2ref))
 
 
+@njit(cache=True, inline="always")
+def murnaghan_pressure_sound_speed(params, rho0, rho):
+    """Murnaghan/Tait pressure and sound speed together (both of the density alone),
+    with one power ``x^(gamma - 1)`` instead of the two of :func:`eos_pressure` and
+    :func:`eos_sound_speed` (equal to a few ulp)."""
+    x = rho / rho0
+    xg1 = _power(x, params[1] - 1.0)
+    return params[0] * (xg1 * x - 1.0), np.sqrt(params[0] * params[1] / rho0 * xg1)
+
+
 @njit(cache=True, parallel=True)
 def eos_sound_speeds(kind, params, rho0, rho, e, out):
     """Sound speed of every point into ``out`` (n,)."""

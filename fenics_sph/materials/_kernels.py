@@ -6,10 +6,10 @@ are ``(n, 3, 3)``.
 
 from __future__ import annotations
 
-import numpy as np
 from numba import njit, prange
 
-from fenics_sph.materials._eos import MURNAGHAN, _power, eos_pressure, eos_sound_speed
+from fenics_sph.materials._eos import (MURNAGHAN, eos_pressure, eos_sound_speed,
+                                      murnaghan_pressure_sound_speed)
 
 
 @njit(cache=True, inline="always")
@@ -88,12 +88,8 @@ def fluid_update(stress, rho, e, D, W, dt, kind, params, rho0, viscosity, c):
                  + 2.0 * (stress[i, 3] * d01 + stress[i, 4] * d12 + stress[i, 5] * d02))
         e_pred = e[i] + dt * p_old / rho[i]
         cs = 0.0
-        if kind == MURNAGHAN:
-            # p and c of the density alone: one power for both
-            x = rho[i] / rho0
-            xg1 = _power(x, params[1] - 1.0)
-            p = params[0] * (xg1 * x - 1.0)
-            cs = np.sqrt(params[0] * params[1] / rho0 * xg1)
+        if kind == MURNAGHAN:           # p and c of the density alone: one power for both
+            p, cs = murnaghan_pressure_sound_speed(params, rho0, rho[i])
         else:
             p = eos_pressure(kind, params, rho0, rho[i], e_pred)
         tr3 = (d00 + d11 + d22) / 3.0
