@@ -207,6 +207,11 @@ def test_particle_leaving_domain_stops_the_run():
     sim = Simulation([body])
     with pytest.raises(SimulationError, match=r"particle 2 .* left the domain .* step"):
         sim.run(1.0)
+    # a body that starts outside its domain: an error before the first step
+    body = ParticleBody(np.array([[0.0], [0.1], [0.3]]), masses=0.1, h=0.13, spacing=0.1,
+                        material=_water(), domain=([-1.0], [0.25]))
+    with pytest.raises(ValueError, match=r"particle 2 at \[0.3\] m is outside the domain"):
+        Simulation([body]).step()
 
 
 def test_nan_force_stops_the_run():

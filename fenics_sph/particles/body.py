@@ -526,7 +526,13 @@ class ParticleBody:
             return
         self.t = float(t)
         if self.domain is not None:
-            self._check_domain(0, t, error=ValueError)
+            # (from then on state_problem checks every new position, after each advance)
+            i = int(K.first_outside(self.x, self.n_owned, *self.domain))
+            if i >= 0:
+                lo, hi = self.domain
+                raise ValueError(f"body {self.name!r}: particle {self.gid[i]} at "
+                                 f"{self.x[i].tolist()} m is outside the domain "
+                                 f"[{lo.tolist()}, {hi.tolist()}] at t = {t:.6e} s")
         self.c[:] = self.material.wave_speed(self.state)
         if self.distributed:
             self._distribute()
@@ -1109,9 +1115,9 @@ class ParticleBody:
                                self.courant)
         if not self.distributed:
             return self.comm.allreduce(float(dt), op=MPI.MIN)
-        # with the time step: whether any rank has a bad force or a particle outside the
-        # domain at x^n (check_forces then needs no collective of its own when none has)
-        bad = K.first_nonfinite(self.force) >= 0 or self._outside_domain() >= 0
+        # with the time step: whether any rank has a bad force (check_forces then needs no
+        # collective of its own when none has)
+        bad = K.first_nonfinite(self.force) >= 0
         red = np.array([float(dt), -1.0 if bad else 0.0])
         self.comm.Allreduce(MPI.IN_PLACE, red, op=MPI.MIN)
         self._force_check = (self.step, red[1] < 0.0)
@@ -1168,11 +1174,12 @@ class ParticleBody:
         return {k: float(v) for k, v in zip(keys, loc)}
 
     def check_forces(self, step: int, t: float) -> None:
-        """Raise SimulationError for a non-finite force or a particle outside the domain
-        (on every rank, naming the particle by its global id)."""
+        """Raise SimulationError for a non-finite force (on every rank, naming the particle
+        by its global id). (The positions ``x^n`` were checked against the domain by
+        :meth:`state_problem` after the advance that made them.)"""
         known, self._force_check = self._force_check, None
         if known is not None and known[0] == self.step and not known[1]:
-            return      # critical_dt found no rank with a bad force or an escaped particle
+            return      # critical_dt found no rank with a bad force
         i = int(K.first_nonfinite(self.force))
         msg = None
         if i >= 0:
@@ -1180,8 +1187,6 @@ class ParticleBody:
                    f"a non-finite force {self.force[i].tolist()} N at step {step}, "
                    f"t = {t:.6e} s")
         self._agree(msg)
-        if self.domain is not None:
-            self._check_domain(step, t)
 
     def state_problem(self) -> str | None:
         """After :meth:`advance` (local, no collective): the first owned particle with a
@@ -1204,27 +1209,6 @@ class ParticleBody:
                     f"(velocity {v[k].tolist()} m/s) left the domain [{lo.tolist()}, "
                     f"{hi.tolist()}]")
         return None
-
-    def _outside_domain(self) -> int:
-        """The first owned particle outside the domain, -1 if none (or no domain)."""
-        if self.domain is None:
-            return -1
-        lo, hi = self.domain
-        out = np.flatnonzero(np.any((self.x < lo) | (self.x > hi), axis=1))
-        return int(out[0]) if out.size else -1
-
-    def _check_domain(self, step, t, error=None) -> None:
-        lo, hi = self.domain
-        i = self._outside_domain()
-        msg = None
-        if i >= 0:
-            msg = (f"body {self.name!r}: particle {self.gid[i]} at {self.x[i]} left the "
-                   f"domain [{lo}, {hi}] at step {step}, t = {t:.6e} s")
-        if error is not None:
-            if msg is not None:
-                raise error(msg)
-            return
-        self._agree(msg)
 
     def _finite_message(self, a, what) -> str | None:
         i = int(K.first_nonfinite(np.ascontiguousarray(a)))
